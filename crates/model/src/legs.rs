@@ -1,0 +1,168 @@
+//! The legs as the camera sees them: two parallel cylindrical bars per parallelogram.
+//!
+//! With `e_j` the unit direction of leg j's short sides (fixed in the base frame) and `w_j` their
+//! half-length, the upper sphere centres are `A_j ± w_j e_j`, the lower ones `B_j ± w_j e_j`; both
+//! bars are parallel to `u_j = (B_j − A_j)/L`. Side `+1` is the bar through `A_j + w_j e_j`.
+
+use nalgebra::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::kinematics::{joints_a, joints_b, Joints, Pose};
+use crate::{Line3, Params};
+
+/// Which bar of a parallelogram: through `A_j + w_j e_j` (`Plus`) or `A_j − w_j e_j` (`Minus`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Side {
+    Plus,
+    Minus,
+}
+
+impl Side {
+    pub const BOTH: [Side; 2] = [Side::Plus, Side::Minus];
+
+    /// `+1.0` or `−1.0`.
+    pub fn sign(self) -> f64 {
+        match self {
+            Side::Plus => 1.0,
+            Side::Minus => -1.0,
+        }
+    }
+
+    /// From the dataset's `side` value (`+1` or `−1`).
+    pub fn from_sign(sign: i64) -> Option<Side> {
+        match sign {
+            1 => Some(Side::Plus),
+            -1 => Some(Side::Minus),
+            _ => None,
+        }
+    }
+
+    /// Index 0 for `Plus`, 1 for `Minus`.
+    pub fn index(self) -> usize {
+        match self {
+            Side::Plus => 0,
+            Side::Minus => 1,
+        }
+    }
+}
+
+/// The parallelograms' short sides: half-length `w_j` (m) and unit direction `e_j` (base
+/// frame), per leg (`i4.toml`'s `[legs]`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LegGeometry {
+    pub bar_radius: f64,
+    pub bar_half_spacing: [f64; 4],
+    pub bar_spacing_dir_in_base: [Vector3<f64>; 4],
+}
+
+impl LegGeometry {
+    /// The geometry of the paper-like mechanism: 8 mm bars 80 mm apart along `y_B`.
+    pub fn paper_like() -> LegGeometry {
+        LegGeometry {
+            bar_radius: 0.008,
+            bar_half_spacing: [0.04; 4],
+            bar_spacing_dir_in_base: [Vector3::y(); 4],
+        }
+    }
+}
+
+/// Unit leg directions `u_j = (B_j − A_j)/L` (base frame), from base to plate.
+pub fn leg_directions(params: &Params, q: &Joints, pose: &Pose) -> [Vector3<f64>; 4] {
+    let a = joints_a(params, q);
+    let b = joints_b(params, pose);
+    std::array::from_fn(|j| (b[j] - a[j]) / params.l)
+}
+
+/// Axis of one bar (base frame): through the upper sphere centre `A_j + side·w_j e_j`, along
+/// `u_j`. `leg` is 0-based.
+pub fn bar_axis(
+    params: &Params,
+    legs: &LegGeometry,
+    q: &Joints,
+    pose: &Pose,
+    leg: usize,
+    side: Side,
+) -> Line3 {
+    let a = joints_a(params, q)[leg];
+    let u = leg_directions(params, q, pose)[leg];
+    let offset = side.sign() * legs.bar_half_spacing[leg] * legs.bar_spacing_dir_in_base[leg];
+    Line3 {
+        point: a + offset,
+        dir: u,
+    }
+}
+
+/// Residuals of the mechanism's invariants at one configuration (all zero for a consistent
+/// one): `|B1B2| − 2S`, `|B3B4| − 2S`, `(B3 − B1)·y − 2D`, `(B4 − B2)·y − 2D`, the four leg
+/// lengths minus `L`, and the pair symmetries `u1·y − u2·y`, `u1·z − u2·z`, `u1·x + u2·x` (and
+/// the same for legs 3, 4).
+pub fn invariant_residuals(params: &Params, q: &Joints, pose: &Pose) -> Vec<f64> {
+    let a = joints_a(params, q);
+    let b = joints_b(params, pose);
+    let u = leg_directions(params, q, pose);
+    let mut r = vec![
+        (b[1] - b[0]).norm() - 2.0 * params.s,
+        (b[3] - b[2]).norm() - 2.0 * params.s,
+        (b[2] - b[0]).y - 2.0 * params.d,
+        (b[3] - b[1]).y - 2.0 * params.d,
+    ];
+    r.extend((0..4).map(|j| (b[j] - a[j]).norm() - params.l));
+    for (first, second) in [(0, 1), (2, 3)] {
+        r.push(u[first].y - u[second].y);
+        r.push(u[first].z - u[second].z);
+        r.push(u[first].x + u[second].x);
+    }
+    r
+}
+
+/// Upper sphere centre of a bar, `A_j + side·w_j e_j` (base frame).
+pub fn upper_sphere_centre(
+    params: &Params,
+    legs: &LegGeometry,
+    q: &Joints,
+    leg: usize,
+    side: Side,
+) -> Point3<f64> {
+    joints_a(params, q)[leg]
+        + side.sign() * legs.bar_half_spacing[leg] * legs.bar_spacing_dir_in_base[leg]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::inverse;
+
+    #[test]
+    fn invariants_hold_at_a_regular_pose() {
+        let params = Params::PAPER_IDENTIFIED;
+        let pose = Pose {
+            c_a_in_base: Point3::new(0.05, 0.3, -0.75),
+            delta: 0.04,
+        };
+        let q = inverse(&params, &pose).unwrap();
+        let worst = invariant_residuals(&params, &q, &pose)
+            .into_iter()
+            .fold(0.0f64, |m, r| m.max(r.abs()));
+        assert!(worst < 1e-12, "worst invariant residual {worst:e}");
+    }
+
+    #[test]
+    fn bars_pass_through_their_sphere_centres() {
+        let params = Params::PAPER_IDENTIFIED;
+        let legs = LegGeometry::paper_like();
+        let pose = Pose {
+            c_a_in_base: Point3::new(-0.1, 0.4, -0.7),
+            delta: -0.02,
+        };
+        let q = inverse(&params, &pose).unwrap();
+        let b = joints_b(&params, &pose);
+        for (leg, b_leg) in b.iter().enumerate() {
+            for side in Side::BOTH {
+                let axis = bar_axis(&params, &legs, &q, &pose, leg, side);
+                let lower = b_leg + side.sign() * 0.04 * Vector3::y();
+                assert!(axis.distance_to(&lower) < 1e-12);
+                assert!(axis.dir.z < 0.0, "u points from base to plate");
+            }
+        }
+    }
+}
