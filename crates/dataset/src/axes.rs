@@ -1,0 +1,442 @@
+//! `axes.json`: the bar axes in the camera frame that the limb stage hands the identification.
+//!
+//! ```json
+//! {"photos": [{"image": "legs/0001.png", "q": [q1, q2, q3, q4], "set": "lock1",
+//!   "bars": [{"leg": 1, "side": 1, "u": [..], "point": [..], "cov": [[..6×6..]],
+//!             "edge_rms_px": 0.05, "n_points": 350}]}]}
+//! ```
+//!
+//! `u` points from the base towards the plate; `point` is the axis point nearest the optical
+//! centre; `cov` (optional) is over `(u, point)`. Non-finite numbers are a common product of
+//! other tools (Python writes `NaN`), so they are read and then reported by photo and bar
+//! rather than failing the parse at a line and column.
+
+use std::collections::{HashMap, HashSet};
+use std::path::Path;
+
+use legcal_model::{Line3, Side};
+use nalgebra::{Matrix6, Point3, Vector3};
+use serde::{Deserialize, Deserializer, Serialize};
+
+use crate::legs_csv::{LegRow, PoseSet};
+use crate::{read_text, DatasetError, Warning};
+
+/// Encoder readings of `axes.json` and `legs.csv` that differ by less than this agree (m); the
+/// encoders resolve 1 µm, and text round trips lose far less.
+pub const ENCODER_AGREEMENT_M: f64 = 1e-9;
+
+/// The file as written.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct AxesFile {
+    pub photos: Vec<AxesPhotoRecord>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tool: Option<crate::ToolStamp>,
+}
+
+/// One photo as written in `axes.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct AxesPhotoRecord {
+    pub image: String,
+    #[serde(deserialize_with = "lenient_array")]
+    pub q: [f64; 4],
+    pub set: PoseSet,
+    pub bars: Vec<BarRecord>,
+}
+
+/// One bar as written in `axes.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BarRecord {
+    pub leg: i64,
+    pub side: i64,
+    #[serde(deserialize_with = "lenient_array")]
+    pub u: [f64; 3],
+    #[serde(deserialize_with = "lenient_array")]
+    pub point: [f64; 3],
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "lenient_cov"
+    )]
+    pub cov: Option<[[f64; 6]; 6]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edge_rms_px: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub n_points: Option<u64>,
+}
+
+/// A checked photo: encoders, set, and the bars seen.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Photo {
+    pub image: String,
+    pub q: [f64; 4],
+    pub set: PoseSet,
+    pub bars: Vec<BarObservation>,
+}
+
+/// A checked bar observation in the camera frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BarObservation {
+    /// 0-based leg index (leg 1 is 0).
+    pub leg: usize,
+    pub side: Side,
+    /// Unit direction from base to plate, and the axis point nearest the optical centre.
+    pub axis_in_cam: Line3,
+    /// Covariance of `(u, point)`, m² and unit².
+    pub cov: Option<Matrix6<f64>>,
+    pub edge_rms_px: Option<f64>,
+    pub n_points: Option<u64>,
+}
+
+impl Photo {
+    /// The observation of one bar, if it was seen.
+    pub fn bar(&self, leg: usize, side: Side) -> Option<&BarObservation> {
+        self.bars.iter().find(|b| b.leg == leg && b.side == side)
+    }
+}
+
+/// Numbers that may be `null`, read as NaN (the parser below turns `NaN`/`Infinity` into null).
+fn lenient_number<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN))
+}
+
+fn lenient_array<'de, D: Deserializer<'de>, const N: usize>(
+    deserializer: D,
+) -> Result<[f64; N], D::Error> {
+    #[derive(Deserialize)]
+    struct Lenient(#[serde(deserialize_with = "lenient_number")] f64);
+    let values = Vec::<Lenient>::deserialize(deserializer)?;
+    let count = values.len();
+    let values: Vec<f64> = values.into_iter().map(|v| v.0).collect();
+    values
+        .try_into()
+        .map_err(|_| serde::de::Error::custom(format!("expected {N} numbers, got {count}")))
+}
+
+fn lenient_cov<'de, D: Deserializer<'de>>(
+    deserializer: D,
+) -> Result<Option<[[f64; 6]; 6]>, D::Error> {
+    #[derive(Deserialize)]
+    struct Row(#[serde(deserialize_with = "lenient_array")] [f64; 6]);
+    let rows = Option::<Vec<Row>>::deserialize(deserializer)?;
+    match rows {
+        None => Ok(None),
+        Some(rows) => {
+            let count = rows.len();
+            let rows: Vec<[f64; 6]> = rows.into_iter().map(|r| r.0).collect();
+            rows.try_into()
+                .map(Some)
+                .map_err(|_| serde::de::Error::custom(format!("cov must be 6×6, got {count} rows")))
+        }
+    }
+}
+
+/// Replaces the bare tokens `NaN`, `Infinity` and `-Infinity` outside strings by `null`, so that
+/// files written by tools that emit them still parse and the bad values can be named.
+fn nulls_for_non_finite(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut in_string = false;
+    let mut escaped = false;
+    let mut rest = text;
+    while let Some(c) = rest.chars().next() {
+        if in_string {
+            out.push(c);
+            if escaped {
+                escaped = false;
+            } else if c == '\\' {
+                escaped = true;
+            } else if c == '"' {
+                in_string = false;
+            }
+            rest = &rest[c.len_utf8()..];
+            continue;
+        }
+        if c == '"' {
+            in_string = true;
+        }
+        let token = ["-Infinity", "Infinity", "NaN", "-NaN"]
+            .into_iter()
+            .find(|t| rest.starts_with(t));
+        if let Some(token) = token {
+            out.push_str("null");
+            rest = &rest[token.len()..];
+        } else {
+            out.push(c);
+            rest = &rest[c.len_utf8()..];
+        }
+    }
+    out
+}
+
+impl AxesFile {
+    /// Reads `axes.json` (without checking its content; see [`AxesFile::check`]).
+    pub fn load(path: &Path) -> Result<AxesFile, DatasetError> {
+        let text = read_text(path)?;
+        serde_json::from_str(&nulls_for_non_finite(&text)).map_err(|e| DatasetError::Syntax {
+            path: path.to_path_buf(),
+            message: format!(
+                "{e}; expected {{\"photos\": [{{\"image\", \"q\", \"set\", \"bars\": [...]}}]}}"
+            ),
+        })
+    }
+
+    /// Writes the JSON text.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Checks every photo and bar and converts them. Errors (naming the photo and bar): an image
+    /// listed twice, a leg outside 1..4, a side other than ±1, a bar given twice, a non-finite
+    /// value, a zero direction. When `legs` (the rows of `legs.csv`) is given, each photo must
+    /// be listed there and its encoders and set are taken from it (a mismatch is a warning);
+    /// a listed photo missing from `axes.json` is a warning.
+    pub fn check(
+        &self,
+        path: &Path,
+        legs: Option<&[LegRow]>,
+    ) -> Result<(Vec<Photo>, Vec<Warning>), DatasetError> {
+        let mut warnings = Vec::new();
+        let mut seen = HashSet::new();
+        let rows: Option<HashMap<&str, &LegRow>> =
+            legs.map(|rows| rows.iter().map(|r| (r.image.as_str(), r)).collect());
+        let mut photos = Vec::with_capacity(self.photos.len());
+        for record in &self.photos {
+            let image = record.image.clone();
+            let bad = |message: String| DatasetError::InvalidPhoto {
+                path: path.to_path_buf(),
+                image: image.clone(),
+                message,
+            };
+            if !seen.insert(image.clone()) {
+                return Err(bad("listed twice; each photo must appear once".to_string()));
+            }
+            let (q, set) = match &rows {
+                Some(rows) => {
+                    let row = rows.get(image.as_str()).ok_or_else(|| {
+                        bad(
+                            "not listed in legs.csv: unknown image (check the file name)"
+                                .to_string(),
+                        )
+                    })?;
+                    let same_q = row
+                        .q
+                        .iter()
+                        .zip(&record.q)
+                        .all(|(a, b)| (a - b).abs() <= ENCODER_AGREEMENT_M);
+                    if !same_q || row.set != record.set {
+                        warnings.push(Warning::photo(
+                            &image,
+                            format!(
+                                "axes.json says q = {:?}, set {}; legs.csv says q = {:?}, set {}; using legs.csv",
+                                record.q, record.set, row.q, row.set
+                            ),
+                        ));
+                    }
+                    (row.q, row.set)
+                }
+                None => (record.q, record.set),
+            };
+            if let Some(j) = q.iter().position(|v| !v.is_finite()) {
+                return Err(bad(format!("q{} is not finite", j + 1)));
+            }
+            let mut bars = Vec::with_capacity(record.bars.len());
+            for bar in &record.bars {
+                let leg = usize::try_from(bar.leg)
+                    .ok()
+                    .filter(|l| (1..=4).contains(l))
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "bar with leg {}: legs are numbered 1 to 4",
+                            bar.leg
+                        ))
+                    })?
+                    - 1;
+                let side = Side::from_sign(bar.side).ok_or_else(|| {
+                    bad(format!(
+                        "leg {} bar with side {}: side is +1 or -1",
+                        bar.leg, bar.side
+                    ))
+                })?;
+                let name = format!("leg {} side {:+}", bar.leg, bar.side);
+                if bars
+                    .iter()
+                    .any(|b: &BarObservation| b.leg == leg && b.side == side)
+                {
+                    return Err(bad(format!("{name} is given twice")));
+                }
+                let finite = bar.u.iter().chain(&bar.point).all(|v| v.is_finite())
+                    && bar
+                        .cov
+                        .is_none_or(|c| c.iter().flatten().all(|v| v.is_finite()));
+                if !finite {
+                    return Err(bad(format!(
+                        "{name}: non-finite value in u {:?}, point {:?} or cov",
+                        bar.u, bar.point
+                    )));
+                }
+                let axis_in_cam = Line3::new(Point3::from(bar.point), Vector3::from(bar.u))
+                    .ok_or_else(|| bad(format!("{name}: u is a zero vector")))?;
+                if ((Vector3::from(bar.u).norm()) - 1.0).abs() > 1e-3 {
+                    warnings.push(Warning::photo(
+                        &image,
+                        format!(
+                            "{name}: u has length {:.6}, normalised",
+                            Vector3::from(bar.u).norm()
+                        ),
+                    ));
+                }
+                bars.push(BarObservation {
+                    leg,
+                    side,
+                    axis_in_cam,
+                    cov: bar.cov.map(|c| Matrix6::from_fn(|r, k| c[r][k])),
+                    edge_rms_px: bar.edge_rms_px,
+                    n_points: bar.n_points,
+                });
+            }
+            photos.push(Photo {
+                image,
+                q,
+                set,
+                bars,
+            });
+        }
+        if let Some(legs) = legs {
+            for row in legs.iter().filter(|r| !seen.contains(&r.image)) {
+                warnings.push(Warning::photo(
+                    &row.image,
+                    "listed in legs.csv but absent from axes.json (no bar measured); not used",
+                ));
+            }
+        }
+        if photos.is_empty() {
+            return Err(DatasetError::Invalid {
+                path: path.to_path_buf(),
+                message: "no photos".to_string(),
+            });
+        }
+        Ok((photos, warnings))
+    }
+
+    /// The file content for checked photos.
+    pub fn from_photos(photos: &[Photo], tool: Option<crate::ToolStamp>) -> AxesFile {
+        AxesFile {
+            photos: photos
+                .iter()
+                .map(|p| AxesPhotoRecord {
+                    image: p.image.clone(),
+                    q: p.q,
+                    set: p.set,
+                    bars: p
+                        .bars
+                        .iter()
+                        .map(|b| BarRecord {
+                            leg: b.leg as i64 + 1,
+                            side: b.side.sign() as i64,
+                            u: b.axis_in_cam.dir.into(),
+                            point: b.axis_in_cam.point.coords.into(),
+                            cov: b.cov.map(|c| {
+                                std::array::from_fn(|r| std::array::from_fn(|k| c[(r, k)]))
+                            }),
+                            edge_rms_px: b.edge_rms_px,
+                            n_points: b.n_points,
+                        })
+                        .collect(),
+                })
+                .collect(),
+            tool,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ONE_PHOTO: &str = r#"{"photos": [
+      {"image": "legs/0001.png", "q": [-0.7, -0.8, -1.9, -2.1], "set": "lock1",
+       "bars": [{"leg": 1, "side": 1, "u": [0, 0.6, 0.8], "point": [0.1, 0.2, 1.3], "edge_rms_px": 0.05, "n_points": 350}]}
+    ]}"#;
+
+    fn check_str(
+        text: &str,
+        legs: Option<&[LegRow]>,
+    ) -> Result<(Vec<Photo>, Vec<Warning>), DatasetError> {
+        let file: AxesFile = serde_json::from_str(&nulls_for_non_finite(text)).map_err(|e| {
+            DatasetError::Syntax {
+                path: "axes.json".into(),
+                message: e.to_string(),
+            }
+        })?;
+        file.check(Path::new("axes.json"), legs)
+    }
+
+    #[test]
+    fn reads_the_dataset_example_and_round_trips() {
+        let (photos, warnings) = check_str(ONE_PHOTO, None).unwrap();
+        assert!(warnings.is_empty(), "{warnings:?}");
+        assert_eq!(photos[0].bars[0].leg, 0);
+        assert_eq!(photos[0].bars[0].side, Side::Plus);
+        let again = AxesFile::from_photos(&photos, None).to_json();
+        let (back, _) = check_str(&again, None).unwrap();
+        assert_eq!(back, photos);
+    }
+
+    #[test]
+    fn nan_is_reported_with_photo_and_bar() {
+        let text = ONE_PHOTO.replace("[0.1, 0.2, 1.3]", "[0.1, NaN, 1.3]");
+        let message = check_str(&text, None).unwrap_err().to_string();
+        assert!(
+            message.contains("legs/0001.png") && message.contains("leg 1 side +1"),
+            "{message}"
+        );
+    }
+
+    #[test]
+    fn strings_containing_nan_are_left_alone() {
+        let text = ONE_PHOTO.replace("legs/0001.png", "legs/NaN-Infinity.png");
+        let (photos, _) = check_str(&text, None).unwrap();
+        assert_eq!(photos[0].image, "legs/NaN-Infinity.png");
+    }
+
+    #[test]
+    fn bad_photos_are_named() {
+        let cases = [
+            (ONE_PHOTO.replace("\"leg\": 1", "\"leg\": 5"), "legs are numbered 1 to 4"),
+            (ONE_PHOTO.replace("\"side\": 1", "\"side\": 0"), "side is +1 or -1"),
+            (ONE_PHOTO.replace("[0, 0.6, 0.8]", "[0, 0, 0]"), "zero vector"),
+            (ONE_PHOTO.replace("\"photos\": [", "\"photos\": [{\"image\": \"legs/0001.png\", \"q\": [0,0,0,0], \"set\": \"free\", \"bars\": []},"), "listed twice"),
+        ];
+        for (text, expected) in cases {
+            let message = check_str(&text, None).unwrap_err().to_string();
+            assert!(
+                message.contains(expected) && message.contains("legs/0001.png"),
+                "{message}"
+            );
+        }
+    }
+
+    #[test]
+    fn legs_csv_names_unknown_images_and_wins_on_mismatch() {
+        let rows = vec![
+            LegRow {
+                image: "legs/0001.png".into(),
+                q: [-0.7, -0.8, -1.9, -2.0],
+                set: PoseSet::Lock(0),
+            },
+            LegRow {
+                image: "legs/0002.png".into(),
+                q: [-0.7, -0.8, -1.9, -2.0],
+                set: PoseSet::Lock(0),
+            },
+        ];
+        let (photos, warnings) = check_str(ONE_PHOTO, Some(&rows)).unwrap();
+        assert_eq!(photos[0].q[3], -2.0);
+        assert_eq!(warnings.len(), 2, "{warnings:?}");
+        let unknown = ONE_PHOTO.replace("legs/0001.png", "legs/9999.png");
+        let message = check_str(&unknown, Some(&rows)).unwrap_err().to_string();
+        assert!(
+            message.contains("legs/9999.png") && message.contains("unknown image"),
+            "{message}"
+        );
+    }
+}

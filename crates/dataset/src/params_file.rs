@@ -1,0 +1,57 @@
+//! `i4-params.json`: the identified parameters, their standard deviations, the prior, the
+//! camera pose in the base frame, and the residual summary.
+
+use legcal_model::Params;
+use serde::{Deserialize, Serialize};
+
+/// Which tool, version and command line wrote a result file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ToolStamp {
+    pub name: String,
+    pub version: String,
+    pub command_line: String,
+}
+
+impl ToolStamp {
+    /// The stamp of this process: `legcal`, the crate version, and the arguments it was run with
+    /// (the program path shown as `legcal`, so the line reads the same however it was started).
+    pub fn of_this_process() -> ToolStamp {
+        ToolStamp {
+            name: "legcal".to_string(),
+            version: env!("CARGO_PKG_VERSION").to_string(),
+            command_line: std::iter::once("legcal".to_string())
+                .chain(std::env::args().skip(1))
+                .map(|a| {
+                    if a.contains(char::is_whitespace) {
+                        format!("'{a}'")
+                    } else {
+                        a
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join(" "),
+        }
+    }
+}
+
+/// The content of `i4-params.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ParamsFile {
+    pub params: Params,
+    /// Standard deviations (m); `null` when the inputs carried no covariance to propagate.
+    pub std: Option<Params>,
+    pub prior: Params,
+    /// 4×4, base frame → camera frame.
+    pub cam_from_base: [[f64; 4]; 4],
+    /// Which estimate `params` is (`four_step`, later `refined`).
+    pub method: String,
+    /// Per-step residuals and solver reports.
+    pub residuals: serde_json::Value,
+    pub tool: ToolStamp,
+}
+
+impl ParamsFile {
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+}

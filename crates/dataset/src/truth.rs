@@ -1,0 +1,44 @@
+//! `truth.json`: the ground truth of a synthetic dataset. Calibration never reads it; tests and
+//! benchmarks compare against it.
+
+use std::path::Path;
+
+use legcal_model::Params;
+use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+
+use crate::config::LegsConfig;
+use crate::{read_text, DatasetError};
+
+/// The content of `truth.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TruthFile {
+    pub params: Params,
+    /// Intrinsics of the camera that took the photos (absent for an axes-only set).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<serde_json::Value>,
+    pub cam_from_base: [[f64; 4]; 4],
+    pub legs: LegsConfig,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plate_board_in_part_a: Option<[[f64; 4]; 4]>,
+}
+
+impl TruthFile {
+    pub fn load(path: &Path) -> Result<TruthFile, DatasetError> {
+        let text = read_text(path)?;
+        serde_json::from_str(&text).map_err(|e| DatasetError::Syntax {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+}
+
+/// A rigid transform as the dataset's 4×4 row-major matrix.
+pub fn matrix_of(transform: &Isometry3<f64>) -> [[f64; 4]; 4] {
+    let m = transform.to_homogeneous();
+    std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]))
+}
