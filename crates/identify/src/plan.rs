@@ -1,0 +1,156 @@
+//! Which photos serve which step, and every check of the input before any estimate.
+//!
+//! Step 1 uses the locked groups: photos of set `lockj` whose `q_j` agree within
+//! [`LOCK_TOLERANCE_M`]; a set may hold several groups (the actuator locked at several
+//! positions), each of at least two photos with both bars of leg j seen. Steps 3 and 4 use every
+//! photo (`DATASET.md`: "every leg photo also counts as a pose for steps 2–4").
+
+use legcal_dataset::{Photo, PoseSet, Warning};
+use legcal_model::Side;
+use serde::Serialize;
+
+use crate::IdentifyError;
+
+/// Two encoder readings of a locked actuator within this distance count as the same lock
+/// position (m). The encoders resolve 1 µm; 10 µm leaves room for a controller's jitter.
+pub const LOCK_TOLERANCE_M: f64 = 1e-5;
+
+/// Photos of one actuator held at one position.
+#[derive(Clone, Debug, Serialize)]
+pub struct LockGroup {
+    /// 0-based actuator index.
+    pub actuator: usize,
+    /// Mean encoder reading of the locked actuator (m).
+    pub q_locked: f64,
+    /// Indices into the photos.
+    pub photos: Vec<usize>,
+}
+
+/// The groups for step 1, and the warnings raised while forming them.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    pub groups: Vec<LockGroup>,
+}
+
+fn leg_seen(photo: &Photo, leg: usize) -> bool {
+    Side::BOTH
+        .iter()
+        .any(|&side| photo.bar(leg, side).is_some())
+}
+
+/// Forms the locked groups and checks that every step has what it needs.
+pub fn plan(photos: &[Photo]) -> Result<(Plan, Vec<Warning>), IdentifyError> {
+    let mut warnings = Vec::new();
+    for photo in photos {
+        let missing: Vec<String> = (0..4)
+            .flat_map(|leg| Side::BOTH.map(|side| (leg, side)))
+            .filter(|&(leg, side)| photo.bar(leg, side).is_none())
+            .map(|(leg, side)| format!("leg {} side {:+}", leg + 1, side.sign()))
+            .collect();
+        if !missing.is_empty() {
+            warnings.push(Warning::photo(
+                &photo.image,
+                format!(
+                    "{} of 8 bars missing ({}); the photo is used for what its other bars allow",
+                    missing.len(),
+                    missing.join(", ")
+                ),
+            ));
+        }
+    }
+
+    let mut groups = Vec::new();
+    for actuator in 0..4 {
+        let set = PoseSet::Lock(actuator);
+        let mut members: Vec<usize> = (0..photos.len())
+            .filter(|&i| photos[i].set == set)
+            .collect();
+        if members.is_empty() {
+            return Err(IdentifyError::NoLockSet {
+                actuator: actuator + 1,
+            });
+        }
+        members.sort_by(|&a, &b| photos[a].q[actuator].total_cmp(&photos[b].q[actuator]));
+        // Split the sorted readings wherever two neighbours differ by more than the tolerance.
+        let mut set_groups: Vec<Vec<usize>> = Vec::new();
+        for &i in &members {
+            match set_groups.last_mut() {
+                Some(group)
+                    if (photos[i].q[actuator] - photos[group[0]].q[actuator]).abs()
+                        <= LOCK_TOLERANCE_M =>
+                {
+                    group.push(i)
+                }
+                _ => set_groups.push(vec![i]),
+            }
+        }
+        let q = |i: usize| photos[i].q[actuator];
+        if members.len() == 1 {
+            return Err(IdentifyError::LockSetTooSmall {
+                actuator: actuator + 1,
+                image: photos[members[0]].image.clone(),
+            });
+        }
+        if let Some(alone) = set_groups.iter().find(|g| g.len() == 1) {
+            let low = q(members[0]);
+            let high = q(members[members.len() - 1]);
+            return Err(IdentifyError::LockNotHeld {
+                actuator: actuator + 1,
+                image: photos[alone[0]].image.clone(),
+                q: q(alone[0]),
+                low,
+                high,
+                positions: set_groups.len(),
+            });
+        }
+        if set_groups.len() > 1 {
+            warnings.push(Warning::general(format!(
+                "set lock{} holds actuator {} at {} positions ({}); each is used as its own locked group",
+                actuator + 1,
+                actuator + 1,
+                set_groups.len(),
+                set_groups
+                    .iter()
+                    .map(|g| format!("q{} = {:.6} m × {}", actuator + 1, q(g[0]), g.len()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        for group in set_groups {
+            let q_locked = group.iter().map(|&i| q(i)).sum::<f64>() / group.len() as f64;
+            for side in Side::BOTH {
+                let seen: Vec<usize> = group
+                    .iter()
+                    .copied()
+                    .filter(|&i| photos[i].bar(actuator, side).is_some())
+                    .collect();
+                if seen.len() < 2 {
+                    return Err(IdentifyError::TooFewBarsInGroup {
+                        actuator: actuator + 1,
+                        q_locked,
+                        side: side.sign() as i8,
+                        seen: seen.len(),
+                        images: group.iter().map(|&i| photos[i].image.clone()).collect(),
+                    });
+                }
+            }
+            groups.push(LockGroup {
+                actuator,
+                q_locked,
+                photos: group,
+            });
+        }
+    }
+
+    let pair_poses = |first: usize, second: usize| {
+        photos
+            .iter()
+            .filter(|p| leg_seen(p, first) && leg_seen(p, second))
+            .count()
+    };
+    let (pair_a, pair_b) = (pair_poses(0, 1), pair_poses(2, 3));
+    if pair_a.max(pair_b) < 2 {
+        return Err(IdentifyError::TooFewPosesForLength { pair_a, pair_b });
+    }
+    Ok((Plan { groups }, warnings))
+}

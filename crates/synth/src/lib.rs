@@ -1,0 +1,10 @@
+//! Synthetic I4 data with known ground truth.
+//!
+//! [`axes`]: bar-axis observations in the camera frame from a known mechanism and camera
+//! placement, for locked-actuator sets and free poses inside the workspace, with noise that is
+//! anisotropic the way a cylinder measurement is (depth and tilt towards the camera far worse
+//! than the lateral position and the direction in the image).
+
+pub mod axes;
+
+pub use axes::{generate, AxisNoise, Scenario, SynthError, SyntheticSet, Workspace};
