@@ -1,0 +1,58 @@
+//! `legcal`: calibrate the kinematics of an I4 parallel robot from photos of its legs.
+//!
+//! Results go to stdout (`--json` for machines), progress and warnings to stderr.
+//! Exit codes: 0 ok; 1 finished but a quality gate failed; 2 error.
+
+mod identify_cmd;
+mod synth_cmd;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Calibrate the kinematics of an I4 parallel robot from photos of its legs.
+#[derive(Parser, Debug)]
+#[command(name = "legcal", version, about, after_long_help = SAMPLE_SESSION)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+const SAMPLE_SESSION: &str = "\
+A session on synthetic bar axes:
+
+  legcal synth-axes --out /tmp/i4 --seed 1
+  legcal identify --axes /tmp/i4/axes.json --config /tmp/i4/i4.toml \\
+                  --legs /tmp/i4/legs.csv --out /tmp/i4/result
+
+Exit codes: 0 ok; 1 finished but a quality gate failed; 2 error.";
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Identify the seven I4 parameters from bar axes (axes.json) with the paper's four steps.
+    Identify(identify_cmd::Args),
+    /// Write a synthetic dataset of bar axes with known ground truth (no photos).
+    SynthAxes(synth_cmd::Args),
+}
+
+/// How a command ended when it did not fail outright.
+pub enum Outcome {
+    Ok,
+    GateFailed,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Identify(args) => identify_cmd::run(&args),
+        Command::SynthAxes(args) => synth_cmd::run(&args),
+    };
+    match result {
+        Ok(Outcome::Ok) => ExitCode::SUCCESS,
+        Ok(Outcome::GateFailed) => ExitCode::from(1),
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Installs the system packages legcal needs to build and test, once.
+# Idempotent: a package already installed is left alone; nothing runs when all are present.
+#   libopencv-dev clang libclang-dev  build the `opencv` crate against Debian's OpenCV 4.6
+#   opencv-doc                        the 13 real checkerboard photos the camera tests use
+set -euo pipefail
+
+packages=(libopencv-dev clang libclang-dev opencv-doc)
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  exit 0
+fi
+
+echo "setup: installing ${missing[*]}" >&2
+sudo_cmd=()
+if [ "$(id -u)" -ne 0 ]; then
+  sudo_cmd=(sudo)
+fi
+export DEBIAN_FRONTEND=noninteractive
+"${sudo_cmd[@]}" apt-get update -qq
+"${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >&2
