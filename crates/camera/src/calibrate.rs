@@ -1,0 +1,331 @@
+//! Intrinsics from detected boards: OpenCV's `calibrateCameraExtended`, view rejection, and the
+//! full covariance of the intrinsics.
+//!
+//! Rejection: after each calibration the per-view RMS reprojection errors are computed (with our
+//! own camera model at OpenCV's solution); the worst view is dropped when its RMS exceeds
+//! `outlier_factor` × the median view RMS and `outlier_floor_px`, and the calibration runs
+//! again, while more than `min_views` views remain.
+//!
+//! Covariance. OpenCV reports only the standard deviations. With `J` the Jacobian of all corner
+//! residuals with respect to the intrinsics θ and each view's pose (a left rotation increment δ
+//! and the translation: `∂p/∂δ = −[R X]×`, `∂p/∂t = I`), `Cov θ` is the θ block of
+//! `σ² (JᵀJ)⁻¹`, `σ² = Σr² / (m − n)` (m residuals, n unknowns): the marginal covariance, with
+//! the poses' uncertainty accounted for.
+
+use std::path::PathBuf;
+
+use legcal_lens::Camera;
+use nalgebra::{DMatrix, Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
+use opencv::core::{
+    Mat, MatTraitConst, Point2f, Point3f, Size, TermCriteria, TermCriteria_Type, Vector,
+};
+
+use crate::detect::{BoardSpec, Detection};
+use crate::{opencv_error, CameraError};
+
+/// Choices of the calibration.
+#[derive(Clone, Copy, Debug)]
+pub struct CalibrationOptions {
+    /// Fit OpenCV's rational model (k4–k6) too.
+    pub rational: bool,
+    /// Never reject views below this count.
+    pub min_views: usize,
+    /// A view whose RMS exceeds this multiple of the median view RMS…
+    pub outlier_factor: f64,
+    /// …and this many pixels is rejected.
+    pub outlier_floor_px: f64,
+}
+
+impl Default for CalibrationOptions {
+    fn default() -> CalibrationOptions {
+        CalibrationOptions {
+            rational: false,
+            min_views: 5,
+            outlier_factor: 3.0,
+            outlier_floor_px: 0.5,
+        }
+    }
+}
+
+/// One view's part in the calibration.
+#[derive(Clone, Debug)]
+pub struct ViewResult {
+    pub image: PathBuf,
+    pub used: bool,
+    /// RMS reprojection error of the view's corners (px), at the final model (for a rejected
+    /// view: with its pose re-fitted to the final model... see `rejection`).
+    pub rms_px: f64,
+    pub worst_px: f64,
+    pub rejection: Option<String>,
+    /// Pose of the board in the camera frame (for used views).
+    pub cam_from_board: Option<Isometry3<f64>>,
+}
+
+/// The calibrated camera and everything that tells how good it is.
+#[derive(Clone, Debug)]
+pub struct Calibration {
+    pub camera: Camera,
+    /// RMS over all corners of the used views, px.
+    pub rms_px: f64,
+    /// Standard deviations of `(fx, fy, cx, cy, dist…)` from the covariance below.
+    pub std: Vec<f64>,
+    /// OpenCV's own standard deviations, same layout (for comparison).
+    pub std_opencv: Vec<f64>,
+    /// Covariance of `(fx, fy, cx, cy, dist…)`.
+    pub covariance: DMatrix<f64>,
+    pub views: Vec<ViewResult>,
+    /// Corners of the used views (px), for the coverage of the uncertainty report.
+    pub used_corners: Vec<Vector2<f64>>,
+}
+
+struct OpenCvFit {
+    camera: Camera,
+    poses: Vec<Isometry3<f64>>,
+    std: Vec<f64>,
+}
+
+fn run_opencv(
+    detections: &[&Detection],
+    board: &BoardSpec,
+    size: (u32, u32),
+    options: &CalibrationOptions,
+) -> Result<OpenCvFit, CameraError> {
+    let object: Vector<Point3f> = board
+        .object_points()
+        .iter()
+        .map(|p| Point3f::new(p.x as f32, p.y as f32, p.z as f32))
+        .collect();
+    let mut object_points: Vector<Vector<Point3f>> = Vector::new();
+    let mut image_points: Vector<Vector<Point2f>> = Vector::new();
+    for detection in detections {
+        object_points.push(object.clone());
+        image_points.push(
+            detection
+                .corners
+                .iter()
+                .map(|c| Point2f::new(c.x as f32, c.y as f32))
+                .collect(),
+        );
+    }
+    let mut camera_matrix = Mat::default();
+    let mut dist = Mat::default();
+    let mut rvecs: Vector<Mat> = Vector::new();
+    let mut tvecs: Vector<Mat> = Vector::new();
+    let mut std_intrinsics = Mat::default();
+    let mut std_extrinsics = Mat::default();
+    let mut per_view = Mat::default();
+    let flags = if options.rational {
+        opencv::calib3d::CALIB_RATIONAL_MODEL
+    } else {
+        0
+    };
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        100,
+        f64::EPSILON,
+    )
+    .map_err(opencv_error("TermCriteria"))?;
+    opencv::calib3d::calibrate_camera_extended(
+        &object_points,
+        &image_points,
+        Size::new(size.0 as i32, size.1 as i32),
+        &mut camera_matrix,
+        &mut dist,
+        &mut rvecs,
+        &mut tvecs,
+        &mut std_intrinsics,
+        &mut std_extrinsics,
+        &mut per_view,
+        flags,
+        criteria,
+    )
+    .map_err(opencv_error("calibrateCameraExtended"))?;
+    let at = |m: &Mat, i: i32| -> Result<f64, CameraError> {
+        m.at::<f64>(i)
+            .copied()
+            .map_err(opencv_error("reading the calibration"))
+    };
+    let k = |r: i32, c: i32| -> Result<f64, CameraError> {
+        camera_matrix
+            .at_2d::<f64>(r, c)
+            .copied()
+            .map_err(opencv_error("reading the camera matrix"))
+    };
+    let n_dist = if options.rational { 8 } else { 5 };
+    let dist_values: Vec<f64> = (0..n_dist)
+        .map(|i| at(&dist, i))
+        .collect::<Result<_, _>>()?;
+    let camera = Camera::new(
+        size.0,
+        size.1,
+        k(0, 0)?,
+        k(1, 1)?,
+        k(0, 2)?,
+        k(1, 2)?,
+        &dist_values,
+    )
+    .map_err(|e| CameraError::Unusable(e.to_string()))?;
+    let mut poses = Vec::with_capacity(detections.len());
+    for (rvec, tvec) in rvecs.iter().zip(tvecs.iter()) {
+        let omega = Vector3::new(at(&rvec, 0)?, at(&rvec, 1)?, at(&rvec, 2)?);
+        let t = Vector3::new(at(&tvec, 0)?, at(&tvec, 1)?, at(&tvec, 2)?);
+        poses.push(Isometry3::from_parts(
+            Translation3::from(t),
+            UnitQuaternion::from_scaled_axis(omega),
+        ));
+    }
+    let std = (0..4 + n_dist)
+        .map(|i| at(&std_intrinsics, i))
+        .collect::<Result<_, _>>()?;
+    Ok(OpenCvFit { camera, poses, std })
+}
+
+/// Reprojection residuals of one view (px): `(rms, worst)`.
+fn view_errors(
+    camera: &Camera,
+    pose: &Isometry3<f64>,
+    board: &[Point3<f64>],
+    corners: &[Vector2<f64>],
+) -> (f64, f64) {
+    let mut sum = 0.0;
+    let mut worst = 0.0f64;
+    for (x, observed) in board.iter().zip(corners) {
+        let d = camera
+            .project(&(pose * x))
+            .map_or(f64::INFINITY, |p| (p - observed).norm());
+        sum += d * d;
+        worst = worst.max(d);
+    }
+    ((sum / corners.len() as f64).sqrt(), worst)
+}
+
+/// Calibrates from the detections (all of one image size).
+pub fn calibrate(
+    detections: &[Detection],
+    board: &BoardSpec,
+    options: &CalibrationOptions,
+) -> Result<Calibration, CameraError> {
+    let Some(first) = detections.first() else {
+        return Err(CameraError::Unusable("no views".to_string()));
+    };
+    if let Some(other) = detections.iter().find(|d| d.size != first.size) {
+        return Err(CameraError::MixedSizes {
+            first: first.image.display().to_string(),
+            first_size: first.size,
+            other: other.image.display().to_string(),
+            other_size: other.size,
+        });
+    }
+    let object = board.object_points();
+    let mut rejections: Vec<Option<String>> = vec![None; detections.len()];
+    let (fit, used) = loop {
+        let used: Vec<usize> = (0..detections.len())
+            .filter(|&i| rejections[i].is_none())
+            .collect();
+        let views: Vec<&Detection> = used.iter().map(|&i| &detections[i]).collect();
+        let fit = run_opencv(&views, board, first.size, options)?;
+        let errors: Vec<(f64, f64)> = views
+            .iter()
+            .zip(&fit.poses)
+            .map(|(d, pose)| view_errors(&fit.camera, pose, &object, &d.corners))
+            .collect();
+        let mut sorted: Vec<f64> = errors.iter().map(|e| e.0).collect();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        let threshold = (options.outlier_factor * median).max(options.outlier_floor_px);
+        let worst = (0..errors.len()).max_by(|&a, &b| errors[a].0.total_cmp(&errors[b].0));
+        match worst {
+            Some(w) if errors[w].0 > threshold && used.len() > options.min_views => {
+                rejections[used[w]] = Some(format!(
+                    "reprojection RMS {:.3} px is over {:.1}× the median view ({:.3} px) and {:.2} px",
+                    errors[w].0, options.outlier_factor, median, options.outlier_floor_px
+                ));
+            }
+            _ => break (fit, used),
+        }
+    };
+
+    // Per-view results; rejected views are reported with the error of their last fit.
+    let mut views: Vec<ViewResult> = detections
+        .iter()
+        .enumerate()
+        .map(|(i, d)| ViewResult {
+            image: d.image.clone(),
+            used: false,
+            rms_px: f64::NAN,
+            worst_px: f64::NAN,
+            rejection: rejections[i].clone(),
+            cam_from_board: None,
+        })
+        .collect();
+    let mut sum_sq = 0.0;
+    let mut count = 0usize;
+    let mut used_corners = Vec::new();
+    for (k, &i) in used.iter().enumerate() {
+        let (rms, worst) = view_errors(&fit.camera, &fit.poses[k], &object, &detections[i].corners);
+        sum_sq += rms * rms * detections[i].corners.len() as f64;
+        count += detections[i].corners.len();
+        used_corners.extend_from_slice(&detections[i].corners);
+        views[i].used = true;
+        views[i].rms_px = rms;
+        views[i].worst_px = worst;
+        views[i].cam_from_board = Some(fit.poses[k]);
+    }
+    let rms_px = (sum_sq / count as f64).sqrt();
+    let used_detections: Vec<&Detection> = used.iter().map(|&i| &detections[i]).collect();
+    let covariance = intrinsics_covariance(&fit.camera, &fit.poses, &used_detections, &object)
+        .ok_or_else(|| {
+            CameraError::Unusable(
+                "the information matrix is singular: the views do not determine the intrinsics (tilt the board, fill the image)".to_string(),
+            )
+        })?;
+    let std = (0..covariance.nrows())
+        .map(|i| covariance[(i, i)].max(0.0).sqrt())
+        .collect();
+    Ok(Calibration {
+        camera: fit.camera,
+        rms_px,
+        std,
+        std_opencv: fit.std,
+        covariance,
+        views,
+        used_corners,
+    })
+}
+
+/// The intrinsics block of `σ² (JᵀJ)⁻¹` (see the module documentation).
+fn intrinsics_covariance(
+    camera: &Camera,
+    poses: &[Isometry3<f64>],
+    detections: &[&Detection],
+    object: &[Point3<f64>],
+) -> Option<DMatrix<f64>> {
+    let n = camera.params().len();
+    let unknowns = n + 6 * poses.len();
+    let mut jtj = DMatrix::<f64>::zeros(unknowns, unknowns);
+    let mut sum_sq = 0.0;
+    let mut residuals = 0usize;
+    for (v, (pose, detection)) in poses.iter().zip(detections).enumerate() {
+        for (x, observed) in object.iter().zip(&detection.corners) {
+            let p = pose * x;
+            let (pixel, j_point, j_params) = camera.project_with_jacobians(&p)?;
+            let r = pixel - observed;
+            sum_sq += r.norm_squared();
+            residuals += 2;
+            let rotated = pose.rotation * x.coords;
+            let j_rotation = j_point * (-rotated.cross_matrix());
+            // The row block of this corner: intrinsics, then the view's 6 pose columns.
+            let mut row = DMatrix::<f64>::zeros(2, unknowns);
+            row.view_mut((0, 0), (2, n)).copy_from(&j_params);
+            row.view_mut((0, n + 6 * v), (2, 3)).copy_from(&j_rotation);
+            row.view_mut((0, n + 6 * v + 3), (2, 3)).copy_from(&j_point);
+            jtj += row.transpose() * &row;
+        }
+    }
+    if residuals <= unknowns {
+        return None;
+    }
+    let sigma2 = sum_sq / (residuals - unknowns) as f64;
+    let inverse = jtj.cholesky()?.inverse();
+    Some(inverse.view((0, 0), (n, n)).into_owned() * sigma2)
+}

@@ -1,0 +1,259 @@
+//! Board corners in each photo.
+//!
+//! OpenCV's `findChessboardCorners` (adaptive threshold, normalised image), then `cornerSubPix`
+//! with a window sized to the photo's own corner spacing: the half-size is
+//! `clamp(round(WINDOW_FRACTION · s), 2, 15)` px with `s` the smallest distance between
+//! neighbouring corners, so that the window never reaches a neighbouring corner (a rotated board
+//! brings one within `s/√2` in the window's square norm). A fixed 11×11 half-window spoils close-spaced views.
+//! Where the classic detector fails, `findChessboardCornersSB` (sub-pixel by itself) is tried.
+//!
+//! Truncated JPEGs (no end-of-image marker) are refused before decoding: OpenCV decodes them
+//! into a partly grey image with only a warning.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Point3, Vector2};
+use opencv::core::{Mat, MatTraitConst, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
+use opencv::{calib3d, imgcodecs, imgproc};
+use rayon::prelude::*;
+
+/// Sub-pixel half-window as a fraction of the smallest corner spacing.
+pub const WINDOW_FRACTION: f64 = 0.35;
+const MIN_WINDOW_HALF_PX: i32 = 2;
+const MAX_WINDOW_HALF_PX: i32 = 15;
+
+/// A checkerboard: inner corners per row (`cols`) and per column (`rows`), square size (m).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoardSpec {
+    pub cols: u32,
+    pub rows: u32,
+    pub square: f64,
+}
+
+impl BoardSpec {
+    /// Corner positions in the board frame, in OpenCV's detection order (row by row): corner
+    /// (i, j) at `((i − (cols−1)/2)·square, (j − (rows−1)/2)·square, 0)` (`DATASET.md`).
+    pub fn object_points(&self) -> Vec<Point3<f64>> {
+        let (c0, r0) = (
+            (self.cols as f64 - 1.0) / 2.0,
+            (self.rows as f64 - 1.0) / 2.0,
+        );
+        (0..self.rows)
+            .flat_map(|j| {
+                (0..self.cols).map(move |i| {
+                    Point3::new(
+                        (i as f64 - c0) * self.square,
+                        (j as f64 - r0) * self.square,
+                        0.0,
+                    )
+                })
+            })
+            .collect()
+    }
+
+    pub fn corner_count(&self) -> usize {
+        (self.cols * self.rows) as usize
+    }
+}
+
+/// The corners found in one photo.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Detection {
+    pub image: PathBuf,
+    pub size: (u32, u32),
+    /// Pixel coordinates (origin at the centre of the top-left pixel), detection order.
+    pub corners: Vec<Vector2<f64>>,
+    /// Smallest distance between neighbouring corners, px.
+    pub spacing_px: f64,
+    /// Half-size of the sub-pixel window used, px (0 for the SB detector).
+    pub window_half_px: i32,
+    pub detector: &'static str,
+}
+
+/// What became of one photo.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DetectionOutcome {
+    Found(Detection),
+    NotFound { image: PathBuf, size: (u32, u32) },
+    Unreadable { image: PathBuf, reason: String },
+}
+
+impl DetectionOutcome {
+    pub fn image(&self) -> &Path {
+        match self {
+            DetectionOutcome::Found(d) => &d.image,
+            DetectionOutcome::NotFound { image, .. }
+            | DetectionOutcome::Unreadable { image, .. } => image,
+        }
+    }
+}
+
+/// Whether a JPEG file ends with its end-of-image marker (allowing a little trailing padding).
+fn jpeg_is_complete(path: &Path) -> Result<bool, String> {
+    let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+    if bytes.len() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8 {
+        return Err("not a JPEG file (no start-of-image marker)".to_string());
+    }
+    let tail = &bytes[bytes.len().saturating_sub(64)..];
+    Ok(tail.windows(2).any(|w| w == [0xFF, 0xD9]))
+}
+
+fn is_jpeg(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "jpg" | "jpeg"))
+}
+
+/// Reads a photo as 8-bit grey.
+pub fn read_grey(path: &Path) -> Result<Mat, String> {
+    if is_jpeg(path) && !jpeg_is_complete(path)? {
+        return Err("truncated JPEG (no end-of-image marker)".to_string());
+    }
+    let image = imgcodecs::imread(path, imgcodecs::IMREAD_GRAYSCALE).map_err(|e| e.message)?;
+    if image.empty() {
+        return Err("not an image OpenCV can decode".to_string());
+    }
+    Ok(image)
+}
+
+fn smallest_spacing(corners: &[Vector2<f64>], board: &BoardSpec) -> f64 {
+    let (cols, rows) = (board.cols as usize, board.rows as usize);
+    let mut smallest = f64::MAX;
+    for j in 0..rows {
+        for i in 0..cols {
+            let here = corners[j * cols + i];
+            if i + 1 < cols {
+                smallest = smallest.min((corners[j * cols + i + 1] - here).norm());
+            }
+            if j + 1 < rows {
+                smallest = smallest.min((corners[(j + 1) * cols + i] - here).norm());
+            }
+        }
+    }
+    smallest
+}
+
+/// The corners of `board` in the photo at `path`.
+pub fn detect_one(path: &Path, board: &BoardSpec) -> DetectionOutcome {
+    match detect_inner(path, board) {
+        Ok(outcome) => outcome,
+        Err(reason) => DetectionOutcome::Unreadable {
+            image: path.to_path_buf(),
+            reason,
+        },
+    }
+}
+
+fn detect_inner(path: &Path, board: &BoardSpec) -> Result<DetectionOutcome, String> {
+    let grey = read_grey(path)?;
+    let size = (grey.cols() as u32, grey.rows() as u32);
+    let pattern = Size::new(board.cols as i32, board.rows as i32);
+    let mut found_corners: Vector<Point2f> = Vector::new();
+    let found = calib3d::find_chessboard_corners(
+        &grey,
+        pattern,
+        &mut found_corners,
+        calib3d::CALIB_CB_ADAPTIVE_THRESH | calib3d::CALIB_CB_NORMALIZE_IMAGE,
+    )
+    .map_err(|e| e.message)?;
+    let to_vectors = |c: &Vector<Point2f>| -> Vec<Vector2<f64>> {
+        c.iter()
+            .map(|p| Vector2::new(p.x as f64, p.y as f64))
+            .collect()
+    };
+    if found && found_corners.len() == board.corner_count() {
+        let spacing_px = smallest_spacing(&to_vectors(&found_corners), board);
+        let half = ((WINDOW_FRACTION * spacing_px).round() as i32)
+            .clamp(MIN_WINDOW_HALF_PX, MAX_WINDOW_HALF_PX);
+        let criteria = TermCriteria::new(
+            TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+            100,
+            1e-4,
+        )
+        .map_err(|e| e.message)?;
+        imgproc::corner_sub_pix(
+            &grey,
+            &mut found_corners,
+            Size::new(half, half),
+            Size::new(-1, -1),
+            criteria,
+        )
+        .map_err(|e| e.message)?;
+        return Ok(DetectionOutcome::Found(Detection {
+            image: path.to_path_buf(),
+            size,
+            corners: to_vectors(&found_corners),
+            spacing_px,
+            window_half_px: half,
+            detector: "findChessboardCorners+cornerSubPix",
+        }));
+    }
+    let mut sb_corners: Vector<Point2f> = Vector::new();
+    let found = calib3d::find_chessboard_corners_sb(
+        &grey,
+        pattern,
+        &mut sb_corners,
+        calib3d::CALIB_CB_EXHAUSTIVE | calib3d::CALIB_CB_ACCURACY,
+    )
+    .map_err(|e| e.message)?;
+    if found && sb_corners.len() == board.corner_count() {
+        let corners = to_vectors(&sb_corners);
+        return Ok(DetectionOutcome::Found(Detection {
+            image: path.to_path_buf(),
+            size,
+            spacing_px: smallest_spacing(&corners, board),
+            corners,
+            window_half_px: 0,
+            detector: "findChessboardCornersSB",
+        }));
+    }
+    Ok(DetectionOutcome::NotFound {
+        image: path.to_path_buf(),
+        size,
+    })
+}
+
+/// Detects the board in every photo, in parallel; `progress` is called once per photo done.
+pub fn detect_all(
+    paths: &[PathBuf],
+    board: &BoardSpec,
+    progress: &(dyn Fn() + Sync),
+) -> Vec<DetectionOutcome> {
+    paths
+        .par_iter()
+        .map(|path| {
+            let outcome = detect_one(path, board);
+            progress();
+            outcome
+        })
+        .collect()
+}
+
+/// Board sizes near `board` (swapped, one corner more or less each way) that are found in the
+/// photo: a hint for a board size that matches nowhere.
+pub fn suggest_board_sizes(path: &Path, board: &BoardSpec) -> Vec<(u32, u32)> {
+    let Ok(grey) = read_grey(path) else {
+        return Vec::new();
+    };
+    let mut candidates = vec![(board.rows, board.cols)];
+    for (dc, dr) in [(-1i32, 0i32), (1, 0), (0, -1), (0, 1), (-1, -1), (1, 1)] {
+        let c = board.cols as i32 + dc;
+        let r = board.rows as i32 + dr;
+        if c >= 2 && r >= 2 {
+            candidates.push((c as u32, r as u32));
+        }
+    }
+    candidates
+        .into_iter()
+        .filter(|&(c, r)| {
+            let mut corners: Vector<Point2f> = Vector::new();
+            calib3d::find_chessboard_corners(
+                &grey,
+                Size::new(c as i32, r as i32),
+                &mut corners,
+                calib3d::CALIB_CB_ADAPTIVE_THRESH | calib3d::CALIB_CB_NORMALIZE_IMAGE,
+            )
+            .unwrap_or(false)
+        })
+        .collect()
+}
