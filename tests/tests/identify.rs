@@ -75,21 +75,19 @@ fn reported_standard_deviations_are_honest_over_a_monte_carlo() {
         })
         .collect();
     let stats = ErrorStats::of(&results.iter().map(|r| r.0).collect::<Vec<_>>());
-    for i in 0..7 {
+    for (i, name) in PARAM_NAMES.iter().enumerate() {
         let reported = results.iter().map(|r| r.1[i]).sum::<f64>() / results.len() as f64;
         let ratio = stats.std[i] / reported;
         assert!(
             ratio >= STD_RATIO_RANGE.0 && ratio <= STD_RATIO_RANGE.1,
-            "{}: empirical std {:.4} mm, reported {:.4} mm, ratio {ratio:.2}",
-            PARAM_NAMES[i],
+            "{name}: empirical std {:.4} mm, reported {:.4} mm, ratio {ratio:.2}",
             stats.std[i] * 1e3,
             reported * 1e3
         );
         let standard_error = stats.std[i] / (HONESTY_TRIALS as f64).sqrt();
         assert!(
             stats.bias[i].abs() <= BIAS_STANDARD_ERRORS * standard_error,
-            "{}: bias {:.4} mm over {} standard errors of {:.4} mm",
-            PARAM_NAMES[i],
+            "{name}: bias {:.4} mm over {} standard errors of {:.4} mm",
             stats.bias[i] * 1e3,
             BIAS_STANDARD_ERRORS,
             standard_error * 1e3

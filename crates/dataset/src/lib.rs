@@ -10,6 +10,7 @@
 //! used with care yields a [`Warning`] instead.
 
 pub mod axes;
+pub mod camera_file;
 pub mod config;
 pub mod legs_csv;
 pub mod output;
@@ -20,6 +21,7 @@ use std::fmt;
 use std::path::PathBuf;
 
 pub use axes::{AxesFile, BarObservation, Photo};
+pub use camera_file::CameraFile;
 pub use config::I4Config;
 pub use legs_csv::{LegRow, PoseSet};
 pub use params_file::{ParamsFile, ToolStamp};

@@ -6,5 +6,6 @@
 //! than the lateral position and the direction in the image).
 
 pub mod axes;
+pub mod board;
 
 pub use axes::{generate, AxisNoise, Scenario, SynthError, SyntheticSet, Workspace};

@@ -1,0 +1,119 @@
+//! `camera.json`: the calibrated intrinsics, their uncertainty, and the per-view diagnostics.
+//!
+//! Required keys (`DATASET.md`): `width`, `height`, `fx`, `fy`, `cx`, `cy`, `dist` (OpenCV
+//! order), `rms_px`, and the standard deviation of each intrinsic (`std`). legcal adds the full
+//! covariance over `(fx, fy, cx, cy, dist…)`, the projection uncertainty, the board, the views
+//! (worst first) and the files skipped; files from other tools need only the required keys.
+
+use std::path::Path;
+
+use legcal_lens::Camera;
+use serde::{Deserialize, Serialize};
+
+use crate::{read_text, DatasetError, ToolStamp};
+
+/// Standard deviations of the intrinsics (px, and unitless for `dist`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IntrinsicsStd {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub dist: Vec<f64>,
+}
+
+/// The projection uncertainty (px) from the covariance (`docs/math/camera.md`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProjectionUncertainty {
+    /// Expected RMS difference to the true model over the area the boards covered.
+    pub expected_rms_px: f64,
+    pub centre_px: f64,
+    pub edges_px: f64,
+    pub corners_px: f64,
+    pub covered_fraction: f64,
+}
+
+/// One photo's part in the calibration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ViewRecord {
+    pub image: String,
+    pub used: bool,
+    #[serde(default)]
+    pub rms_px: Option<f64>,
+    #[serde(default)]
+    pub worst_px: Option<f64>,
+    #[serde(default)]
+    pub rejection: Option<String>,
+}
+
+/// A file not used, and why.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SkippedRecord {
+    pub image: String,
+    pub reason: String,
+}
+
+/// The calibration board.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BoardRecord {
+    pub inner_corners: [u32; 2],
+    pub square: f64,
+}
+
+/// The content of `camera.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CameraFile {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub dist: Vec<f64>,
+    pub rms_px: f64,
+    pub std: IntrinsicsStd,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub covariance: Option<Vec<Vec<f64>>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub projection_uncertainty: Option<ProjectionUncertainty>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub board: Option<BoardRecord>,
+    #[serde(default)]
+    pub views: Vec<ViewRecord>,
+    #[serde(default)]
+    pub skipped: Vec<SkippedRecord>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tool: Option<ToolStamp>,
+}
+
+impl CameraFile {
+    pub fn load(path: &Path) -> Result<CameraFile, DatasetError> {
+        let text = read_text(path)?;
+        let file: CameraFile = serde_json::from_str(&text).map_err(|e| DatasetError::Syntax {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        file.camera().map_err(|e| DatasetError::Invalid {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Ok(file)
+    }
+
+    /// The camera model of these intrinsics.
+    pub fn camera(&self) -> Result<Camera, legcal_lens::LensError> {
+        Camera::new(
+            self.width,
+            self.height,
+            self.fx,
+            self.fy,
+            self.cx,
+            self.cy,
+            &self.dist,
+        )
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+}
