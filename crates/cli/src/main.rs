@@ -3,6 +3,7 @@
 //! Results go to stdout (`--json` for machines), progress and warnings to stderr.
 //! Exit codes: 0 ok; 1 finished but a quality gate failed; 2 error.
 
+mod camera_cmd;
 mod identify_cmd;
 mod synth_cmd;
 
@@ -19,6 +20,10 @@ struct Cli {
 }
 
 const SAMPLE_SESSION: &str = "\
+Calibrating the camera once:
+
+  legcal camera DATASET/camera --config DATASET/i4.toml --out DATASET/camera.json
+
 A session on synthetic bar axes:
 
   legcal synth-axes --out /tmp/i4 --seed 1
@@ -29,6 +34,8 @@ Exit codes: 0 ok; 1 finished but a quality gate failed; 2 error.";
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Calibrate the camera's intrinsics from a folder of checkerboard photos (camera.json).
+    Camera(camera_cmd::Args),
     /// Identify the seven I4 parameters from bar axes (axes.json) with the paper's four steps.
     Identify(identify_cmd::Args),
     /// Write a synthetic dataset of bar axes with known ground truth (no photos).
@@ -44,6 +51,7 @@ pub enum Outcome {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Camera(args) => camera_cmd::run_command(&args),
         Command::Identify(args) => identify_cmd::run(&args),
         Command::SynthAxes(args) => synth_cmd::run(&args),
     };
