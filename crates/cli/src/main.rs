@@ -5,6 +5,7 @@
 
 mod camera_cmd;
 mod identify_cmd;
+mod simulate_cmd;
 mod synth_cmd;
 
 use std::process::ExitCode;
@@ -24,6 +25,10 @@ Calibrating the camera once:
 
   legcal camera DATASET/camera --config DATASET/i4.toml --out DATASET/camera.json
 
+A rendered dataset with known truth:
+
+  legcal simulate --out /tmp/sample --seed 1
+
 A session on synthetic bar axes:
 
   legcal synth-axes --out /tmp/i4 --seed 1
@@ -38,6 +43,8 @@ enum Command {
     Camera(camera_cmd::Args),
     /// Identify the seven I4 parameters from bar axes (axes.json) with the paper's four steps.
     Identify(identify_cmd::Args),
+    /// Render a synthetic dataset (leg and board photos, encoders) with known ground truth.
+    Simulate(simulate_cmd::Args),
     /// Write a synthetic dataset of bar axes with known ground truth (no photos).
     SynthAxes(synth_cmd::Args),
 }
@@ -53,6 +60,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Camera(args) => camera_cmd::run_command(&args),
         Command::Identify(args) => identify_cmd::run(&args),
+        Command::Simulate(args) => simulate_cmd::run(&args),
         Command::SynthAxes(args) => synth_cmd::run(&args),
     };
     match result {

@@ -7,5 +7,8 @@
 
 pub mod axes;
 pub mod board;
+pub mod i4_scene;
+pub mod scene;
+pub mod simulate;
 
 pub use axes::{generate, AxisNoise, Scenario, SynthError, SyntheticSet, Workspace};

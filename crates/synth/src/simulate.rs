@@ -1,0 +1,456 @@
+//! A whole synthetic dataset in the layout of `DATASET.md`: leg photos with their encoder
+//! readings, checkerboard photos, a straightness line, `i4.toml`, `truth.json`, and beside them
+//! `truth-limbs.json` (every bar's analytic limb lines and their visible parts, per photo).
+//!
+//! Everything is checked before the first file is written (poses reachable, every photo sees
+//! a bar), and the dataset is written into a temporary sibling folder renamed into place at the
+//! end: a failure never leaves half a dataset.
+
+use std::path::{Path, PathBuf};
+
+use legcal_dataset::config::{BoardConfig, CameraPrior, LegsConfig};
+use legcal_dataset::{legs_csv, matrix_of, I4Config, ToolStamp, TruthFile};
+use legcal_lens::Camera;
+use legcal_model::{inverse, Pose};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::axes::{generate, AxisNoise, Scenario, SynthError};
+use crate::board::{board_poses, Board};
+use crate::i4_scene::{
+    i4_scene, limbs_truth, printed_half_extent, Background, LimbsFile, SceneStyle,
+};
+use crate::scene::{render, Imaging, Lighting, Object, RayGrid, Scene, Shape, Surface};
+
+/// Everything that defines a rendered dataset.
+#[derive(Clone, Debug)]
+pub struct Preset {
+    /// Mechanism, prior, true camera placement, pose sets.
+    pub scenario: Scenario,
+    /// The true intrinsics.
+    pub camera: Camera,
+    /// How far `[camera_prior]` in `i4.toml` is from the true placement: position (m) and
+    /// viewing direction (degrees).
+    pub camera_prior_error: (f64, f64),
+    pub imaging: Imaging,
+    pub style: SceneStyle,
+    pub board: Board,
+    pub board_photos: usize,
+    /// Board distances from the camera, m.
+    pub board_distance: (f64, f64),
+    pub board_tilt_deg: f64,
+    /// Straightness line: start of `C_a` (base frame), direction, length (m) and points.
+    pub straightness: Option<(Point3<f64>, Vector3<f64>, f64, usize)>,
+}
+
+impl Preset {
+    /// The paper-like set: truth = the paper's identified values, prior = its a priori values,
+    /// 1024×768 with a 3.6 mm lens (fx ≈ 780 px, k1 = −0.30), 5 photos per locked actuator + 20
+    /// free, 28 board photos, the plate board visible in the leg photos.
+    pub fn paper_like() -> Preset {
+        let mut scenario = Scenario::paper_like();
+        scenario.noise = AxisNoise::NONE;
+        Preset {
+            scenario,
+            camera: Camera::new(
+                1024,
+                768,
+                780.0,
+                780.0,
+                515.3,
+                380.2,
+                &[-0.30, 0.10, 0.0005, -0.0003, -0.015],
+            )
+            .unwrap_or_else(|_| unreachable!("the preset's intrinsics are valid")),
+            camera_prior_error: (0.02, 2.0),
+            imaging: Imaging {
+                edge_samples: 8,
+                blur_sigma_px: 0.7,
+                electrons_per_level: 60.0,
+                read_noise: 1.0,
+            },
+            style: SceneStyle::paper_like(),
+            board: Board {
+                cols: 9,
+                rows: 6,
+                square: 0.025,
+            },
+            board_photos: 28,
+            board_distance: (0.3, 0.65),
+            board_tilt_deg: 35.0,
+            straightness: Some((Point3::new(-0.25, 0.34, -0.8), Vector3::x(), 0.5, 11)),
+        }
+    }
+}
+
+/// Why a dataset cannot be made.
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    #[error(transparent)]
+    Poses(#[from] SynthError),
+    #[error("{image}: the camera at {position:?} m (base frame) sees no bar of the robot at plate pose C_a = {c_a:?} m, δ = {delta} m; aim the camera at the legs")]
+    NoBarVisible {
+        image: String,
+        position: [f64; 3],
+        c_a: [f64; 3],
+        delta: f64,
+    },
+    #[error("straightness point {index} (C_a = {c_a:?} m) is out of reach: {reason}; shorten or move the line")]
+    StraightnessUnreachable {
+        index: usize,
+        c_a: [f64; 3],
+        reason: String,
+    },
+    #[error("board photos: {0}")]
+    Boards(String),
+    #[error(
+        "{path}: exists and is not empty; choose another folder or pass --force to replace it"
+    )]
+    WouldOverwrite { path: PathBuf },
+    #[error("{path}: {message}")]
+    Write { path: PathBuf, message: String },
+}
+
+/// What was written.
+#[derive(Clone, Debug)]
+pub struct Summary {
+    pub leg_photos: usize,
+    pub board_photos: usize,
+    pub bytes: u64,
+}
+
+/// One photo to render.
+struct LegShot {
+    image: String,
+    scene: Scene,
+    seed: u64,
+}
+
+/// Renders and writes the dataset. `progress(done, total)` is called after each photo.
+pub fn simulate(
+    preset: &Preset,
+    seed: u64,
+    out: &Path,
+    replace: bool,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Summary, SimulateError> {
+    let occupied = out.exists()
+        && std::fs::read_dir(out)
+            .map(|mut d| d.next().is_some())
+            .unwrap_or(true);
+    if occupied && !replace {
+        return Err(SimulateError::WouldOverwrite {
+            path: out.to_path_buf(),
+        });
+    }
+    let scenario = &preset.scenario;
+    let params = &scenario.truth;
+    let set = generate(scenario, seed)?;
+    let cam_from_base = set.cam_from_base;
+    let camera = &preset.camera;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_1e65);
+
+    // Scenes and truth of the leg photos; a photo that sees no bar stops everything here.
+    let mut shots = Vec::with_capacity(set.rows.len());
+    let mut limbs = Vec::with_capacity(set.rows.len());
+    for (row, pose) in set.rows.iter().zip(&set.poses) {
+        let scene = i4_scene(
+            params,
+            &scenario.legs,
+            &row.q,
+            pose,
+            &cam_from_base,
+            &preset.style,
+            rng.gen(),
+        );
+        let truth = limbs_truth(
+            params,
+            &scenario.legs,
+            &row.q,
+            pose,
+            &cam_from_base,
+            camera,
+            &scene,
+            &row.image,
+        );
+        if truth.bars.iter().all(|b| b.visible_fraction <= 0.0) {
+            return Err(SimulateError::NoBarVisible {
+                image: row.image.clone(),
+                position: scenario.camera_position_in_base.coords.into(),
+                c_a: pose.c_a_in_base.coords.into(),
+                delta: pose.delta,
+            });
+        }
+        limbs.push(truth);
+        shots.push(LegShot {
+            image: row.image.clone(),
+            scene,
+            seed: rng.gen(),
+        });
+    }
+    let straightness = match preset.straightness {
+        Some(line) => straightness_rows(params, line)?,
+        None => Vec::new(),
+    };
+    let board_poses = board_poses(
+        camera,
+        &preset.board,
+        preset.board_photos,
+        preset.board_distance,
+        preset.board_tilt_deg,
+        rng.gen(),
+    )
+    .map_err(|e| SimulateError::Boards(e.to_string()))?;
+
+    // Write into a sibling folder, renamed into place at the end.
+    let staging = staging_folder(out);
+    let write_error = |path: &Path, e: &dyn std::fmt::Display| SimulateError::Write {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(|e| write_error(&staging, &e))?;
+    }
+    for sub in ["legs", "camera"] {
+        let dir = staging.join(sub);
+        std::fs::create_dir_all(&dir).map_err(|e| write_error(&dir, &e))?;
+    }
+    let rays = RayGrid::new(camera);
+    let total = shots.len() + board_poses.len();
+    let mut done = 0;
+    let save = |name: &str, pixels: Vec<u8>| -> Result<(), SimulateError> {
+        let path = staging.join(name);
+        let image = image::GrayImage::from_raw(camera.width, camera.height, pixels)
+            .ok_or_else(|| write_error(&path, &"image buffer of the wrong size"))?;
+        image.save(&path).map_err(|e| write_error(&path, &e))
+    };
+    for shot in &shots {
+        save(
+            &shot.image,
+            render(&shot.scene, &rays, &preset.imaging, shot.seed),
+        )?;
+        done += 1;
+        progress(done, total);
+    }
+    let wall_seed: u64 = rng.gen();
+    for (k, pose) in board_poses.iter().enumerate() {
+        let scene = board_scene(
+            &preset.board,
+            pose,
+            preset.style.background,
+            wall_seed ^ k as u64,
+        );
+        save(
+            &format!("camera/{:04}.png", k + 1),
+            render(&scene, &rays, &preset.imaging, rng.gen()),
+        )?;
+        done += 1;
+        progress(done, total);
+    }
+
+    let tool = ToolStamp::of_this_process();
+    let prior_placement = perturbed_placement(scenario, preset.camera_prior_error, &mut rng);
+    let plate_board = preset.style.plate_board.as_ref();
+    let config = I4Config {
+        prior: scenario.prior,
+        legs: LegsConfig::from_geometry(&scenario.legs),
+        calibration_board: Some(BoardConfig {
+            inner_corners: [preset.board.cols, preset.board.rows],
+            square: preset.board.square,
+        }),
+        plate_board: plate_board.map(|(b, _)| BoardConfig {
+            inner_corners: [b.cols, b.rows],
+            square: b.square,
+        }),
+        camera_prior: Some(prior_placement),
+    };
+    let truth = TruthFile {
+        params: scenario.truth,
+        camera: Some(serde_json::json!({
+            "width": camera.width, "height": camera.height,
+            "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
+            "dist": camera.dist(),
+        })),
+        cam_from_base: matrix_of(&cam_from_base),
+        legs: LegsConfig::from_geometry(&scenario.legs),
+        plate_board_in_part_a: plate_board.map(|(_, pose)| matrix_of(pose)),
+    };
+    let readme = format!(
+        "# Synthetic I4 dataset\n\n\
+         Rendered by legcal {}: truth in `truth.json` (the calibration never reads it), every \
+         bar's analytic limb lines and visible parts per photo in `truth-limbs.json`. \
+         {} leg photos ({} per locked actuator + {} free), {} checkerboard photos, seed {}.\n\n\
+         Made by:\n\n    {}\n",
+        tool.version,
+        shots.len(),
+        scenario.lock_photos,
+        scenario.free_photos,
+        board_poses.len(),
+        seed,
+        tool.command_line
+    );
+    let texts = [
+        (
+            "i4.toml",
+            format!(
+                "# Synthetic I4 dataset, written by {} {}\n{}",
+                tool.name,
+                tool.version,
+                config.to_toml()
+            ),
+        ),
+        ("legs.csv", legs_csv::to_csv(&set.rows)),
+        ("truth.json", truth.to_json()),
+        (
+            "truth-limbs.json",
+            serde_json::to_string(&LimbsFile { photos: limbs }).unwrap_or_default(),
+        ),
+        ("README.md", readme),
+    ];
+    for (name, text) in texts {
+        let path = staging.join(name);
+        std::fs::write(&path, text).map_err(|e| write_error(&path, &e))?;
+    }
+    if !straightness.is_empty() {
+        let mut text = String::from("q1,q2,q3,q4\n");
+        for q in &straightness {
+            text.push_str(&format!("{},{},{},{}\n", q[0], q[1], q[2], q[3]));
+        }
+        let path = staging.join("straightness.csv");
+        std::fs::write(&path, text).map_err(|e| write_error(&path, &e))?;
+    }
+    if out.exists() {
+        std::fs::remove_dir_all(out).map_err(|e| write_error(out, &e))?;
+    }
+    std::fs::rename(&staging, out).map_err(|e| write_error(out, &e))?;
+    Ok(Summary {
+        leg_photos: shots.len(),
+        board_photos: board_poses.len(),
+        bytes: folder_bytes(out),
+    })
+}
+
+fn staging_folder(out: &Path) -> PathBuf {
+    let mut name = out
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(".partial");
+    out.with_file_name(name)
+}
+
+fn folder_bytes(path: &Path) -> u64 {
+    std::fs::read_dir(path)
+        .map(|entries| {
+            entries
+                .flatten()
+                .map(|e| match e.file_type() {
+                    Ok(t) if t.is_dir() => folder_bytes(&e.path()),
+                    _ => e.metadata().map(|m| m.len()).unwrap_or(0),
+                })
+                .sum()
+        })
+        .unwrap_or(0)
+}
+
+/// Encoder readings along the straight line (true mechanism, `δ = 0`).
+fn straightness_rows(
+    params: &legcal_model::Params,
+    (start, direction, length, points): (Point3<f64>, Vector3<f64>, f64, usize),
+) -> Result<Vec<[f64; 4]>, SimulateError> {
+    let direction = direction.normalize();
+    (0..points.max(2))
+        .map(|k| {
+            let c_a = start + direction * (length * k as f64 / (points.max(2) - 1) as f64);
+            let pose = Pose {
+                c_a_in_base: c_a,
+                delta: 0.0,
+            };
+            inverse(params, &pose).map_err(|e| SimulateError::StraightnessUnreachable {
+                index: k + 1,
+                c_a: c_a.coords.into(),
+                reason: e.to_string(),
+            })
+        })
+        .collect()
+}
+
+/// The camera placement `i4.toml` states: the true one moved by `error.0` m in a random
+/// direction and turned by about `error.1` degrees.
+fn perturbed_placement(
+    scenario: &Scenario,
+    error: (f64, f64),
+    rng: &mut ChaCha8Rng,
+) -> CameraPrior {
+    let random_unit = |rng: &mut ChaCha8Rng| loop {
+        let v = Vector3::new(
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0),
+        );
+        if v.norm() > 0.1 && v.norm() <= 1.0 {
+            return v.normalize();
+        }
+    };
+    let position = scenario.camera_position_in_base + random_unit(rng) * error.0;
+    let sight = scenario.camera_look_at_in_base - scenario.camera_position_in_base;
+    let turn = UnitQuaternion::from_scaled_axis(random_unit(rng) * error.1.to_radians());
+    let look_at = position + turn * sight;
+    CameraPrior {
+        position: position.coords.into(),
+        look_at: look_at.coords.into(),
+        image_up: scenario.camera_up_in_base.into(),
+    }
+}
+
+/// A board photo: the board in front of a textured wall 2.5 m away, lit from the camera.
+pub fn board_scene(
+    board: &Board,
+    cam_from_board: &Isometry3<f64>,
+    background: Background,
+    seed: u64,
+) -> Scene {
+    let (mean, contrast) = match background {
+        Background::Dark => (0.35, 0.06),
+        Background::Bright => (0.8, 0.08),
+    };
+    Scene {
+        objects: vec![
+            Object {
+                shape: Shape::Plane {
+                    cam_from_plane: *cam_from_board,
+                    half: Some(printed_half_extent(board)),
+                },
+                surface: Surface::Checker {
+                    board: *board,
+                    dark: 0.1,
+                    light: 0.92,
+                },
+                tag: 1,
+            },
+            Object {
+                shape: Shape::Plane {
+                    cam_from_plane: Isometry3::from_parts(
+                        Translation3::new(0.0, 0.0, 2.5),
+                        UnitQuaternion::identity(),
+                    ),
+                    half: None,
+                },
+                surface: Surface::Texture {
+                    mean,
+                    contrast,
+                    scale: 0.2,
+                    seed,
+                },
+                tag: 2,
+            },
+        ],
+        lighting: Lighting {
+            to_light: Vector3::new(0.2, -0.3, -1.0).normalize(),
+            ambient: 0.35,
+            exposure: 240.0,
+            sky: 15.0,
+        },
+    }
+}
