@@ -281,14 +281,20 @@ pub fn simulate(
          Rendered by legcal {}: truth in `truth.json` (the calibration never reads it), every \
          bar's analytic limb lines and visible parts per photo in `truth-limbs.json`. \
          {} leg photos ({} per locked actuator + {} free), {} checkerboard photos, seed {}.\n\n\
-         Made by:\n\n    {}\n",
+         Made by:\n\n    {}\n\n\
+         From a checkout of legcal (replacing this folder):\n\n    \
+         cargo run --release -p legcal-cli -- {} --force\n",
         tool.version,
         shots.len(),
         scenario.lock_photos,
         scenario.free_photos,
         board_poses.len(),
         seed,
+        tool.command_line,
         tool.command_line
+            .strip_prefix("legcal ")
+            .unwrap_or(&tool.command_line)
+            .replace(" --force", "")
     );
     let texts = [
         (
