@@ -55,3 +55,4 @@ impl ErrorStats {
         text
     }
 }
+pub mod limbs_eval;

@@ -5,6 +5,7 @@
 
 mod camera_cmd;
 mod identify_cmd;
+mod legs_cmd;
 mod simulate_cmd;
 mod synth_cmd;
 
@@ -43,6 +44,8 @@ enum Command {
     Camera(camera_cmd::Args),
     /// Identify the seven I4 parameters from bar axes (axes.json) with the paper's four steps.
     Identify(identify_cmd::Args),
+    /// Find the limb edges of every bar in the leg photos and write the bars' axes (axes.json).
+    Legs(legs_cmd::Args),
     /// Render a synthetic dataset (leg and board photos, encoders) with known ground truth.
     Simulate(simulate_cmd::Args),
     /// Write a synthetic dataset of bar axes with known ground truth (no photos).
@@ -60,6 +63,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Camera(args) => camera_cmd::run_command(&args),
         Command::Identify(args) => identify_cmd::run(&args),
+        Command::Legs(args) => legs_cmd::run(&args),
         Command::Simulate(args) => simulate_cmd::run(&args),
         Command::SynthAxes(args) => synth_cmd::run(&args),
     };

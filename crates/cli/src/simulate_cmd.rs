@@ -15,7 +15,7 @@ use crate::Outcome;
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 enum PresetName {
     /// The paper's mechanism (truth = Table 2 identified, prior = Table 2 a priori), 1024×768,
-    /// 3.6 mm lens, 5 photos per locked actuator + 20 free, 28 board photos.
+    /// 3.6 mm lens, 5 photos per locked actuator + 20 free, 26 board photos (the 25 MB budget of the committed sample).
     PaperLike,
 }
 

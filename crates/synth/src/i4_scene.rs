@@ -45,10 +45,12 @@ pub struct SceneStyle {
 }
 
 impl SceneStyle {
-    /// A paper-like scene: light from above the camera, dim floor, the plate board visible.
+    /// A paper-like scene: a light beside the camera, a bright textured floor (a light sheet
+    /// under the robot: the bars' limbs, which a light beside the camera leaves dark, stand
+    /// out against it), the plate board visible.
     pub fn paper_like() -> SceneStyle {
         SceneStyle {
-            background: Background::Dark,
+            background: Background::Bright,
             floor_z: -1.45,
             clutter: 6,
             occluders: 0,
@@ -60,7 +62,7 @@ impl SceneStyle {
                 },
                 plate_board_pose(),
             )),
-            to_light_in_base: Vector3::new(0.3, -0.2, 1.0).normalize(),
+            to_light_in_base: Vector3::new(0.05, -0.05, 1.0).normalize(),
             ambient: 0.25,
             exposure: 235.0,
         }
@@ -200,7 +202,7 @@ pub fn i4_scene(
     // The floor.
     let (mean, contrast) = match style.background {
         Background::Dark => (0.25, 0.08),
-        Background::Bright => (0.8, 0.1),
+        Background::Bright => (0.8, 0.07),
     };
     let floor = Isometry3::translation(0.0, 0.0, style.floor_z);
     objects.push(Object {

@@ -47,7 +47,8 @@ pub struct Preset {
 impl Preset {
     /// The paper-like set: truth = the paper's identified values, prior = its a priori values,
     /// 1024×768 with a 3.6 mm lens (fx ≈ 780 px, k1 = −0.30), 5 photos per locked actuator + 20
-    /// free, 28 board photos, the plate board visible in the leg photos.
+    /// free, 26 board photos (what fits the sample's 25 MB), the plate board visible in the leg
+    /// photos, a bright floor.
     pub fn paper_like() -> Preset {
         let mut scenario = Scenario::paper_like();
         scenario.noise = AxisNoise::NONE;
@@ -67,7 +68,7 @@ impl Preset {
             imaging: Imaging {
                 edge_samples: 8,
                 blur_sigma_px: 0.7,
-                electrons_per_level: 60.0,
+                electrons_per_level: 100.0,
                 read_noise: 1.0,
             },
             style: SceneStyle::paper_like(),
@@ -76,7 +77,7 @@ impl Preset {
                 rows: 6,
                 square: 0.025,
             },
-            board_photos: 28,
+            board_photos: 26,
             board_distance: (0.3, 0.65),
             board_tilt_deg: 35.0,
             straightness: Some((Point3::new(-0.25, 0.34, -0.8), Vector3::x(), 0.5, 11)),
@@ -235,12 +236,8 @@ pub fn simulate(
     }
     let wall_seed: u64 = rng.gen();
     for (k, pose) in board_poses.iter().enumerate() {
-        let scene = board_scene(
-            &preset.board,
-            pose,
-            preset.style.background,
-            wall_seed ^ k as u64,
-        );
+        // The board is photographed in front of a grey wall, whatever is under the robot.
+        let scene = board_scene(&preset.board, pose, Background::Dark, wall_seed ^ k as u64);
         save(
             &format!("camera/{:04}.png", k + 1),
             render(&scene, &rays, &preset.imaging, rng.gen()),

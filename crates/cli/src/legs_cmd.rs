@@ -1,0 +1,223 @@
+//! `legcal legs`: limb edges of every bar in each leg photo, and the bars' axes (axes.json).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use legcal_dataset::output::{check_writable, write_file, Overwrite};
+use legcal_dataset::{legs_csv, AxesFile, BarObservation, CameraFile, I4Config, Photo, ToolStamp};
+use legcal_limbs::{measure_photo, Prior, SearchRange};
+use legcal_model::Line3;
+use nalgebra::Point3;
+use rayon::prelude::*;
+
+use crate::Outcome;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The dataset folder (i4.toml, legs.csv, legs/).
+    dataset: PathBuf,
+    /// The camera calibration (camera.json, as `legcal camera` writes it).
+    #[arg(long)]
+    camera: PathBuf,
+    /// Output axes.json.
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write, into this folder, each photo with the predicted (blue), searched (yellow)
+    /// and fitted (green, magenta) limbs drawn.
+    #[arg(long)]
+    overlays: Option<PathBuf>,
+    /// Overwrite existing outputs.
+    #[arg(long)]
+    force: bool,
+}
+
+/// The outcome of one photo.
+struct PhotoOutcome {
+    photo: Option<Photo>,
+    warnings: Vec<String>,
+}
+
+pub fn run(args: &Args) -> Result<Outcome> {
+    let overwrite = if args.force {
+        Overwrite::Allow
+    } else {
+        Overwrite::Refuse
+    };
+    check_writable(&args.out, overwrite)?;
+    let config_path = args.dataset.join("i4.toml");
+    let config = I4Config::load(&config_path)?;
+    let rows = legs_csv::load(&args.dataset.join("legs.csv"))?;
+    let camera = CameraFile::load(&args.camera)?.camera().with_context(|| {
+        format!(
+            "{}: the intrinsics are not a usable camera",
+            args.camera.display()
+        )
+    })?;
+    let camera_prior = config.camera_prior.with_context(|| {
+        format!(
+            "{}: [camera_prior] is missing: give the camera's rough position, look_at and image_up in the base frame",
+            config_path.display()
+        )
+    })?;
+    let prior = Prior {
+        params: config.prior,
+        legs: config.legs.geometry(),
+        cam_from_base: camera_prior.cam_from_base().with_context(|| {
+            format!(
+                "{}: [camera_prior] does not define a placement (look_at equal to position, or image_up along the line of sight)",
+                config_path.display()
+            )
+        })?,
+    };
+    if let Some(dir) = &args.overlays {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let bar = ProgressBar::new(rows.len() as u64).with_style(
+        ProgressStyle::with_template("measuring legs {bar:30} {pos}/{len} photos {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let range = SearchRange::default();
+    let outcomes: Vec<PhotoOutcome> = rows
+        .par_iter()
+        .map(|row| {
+            let outcome = measure_row(
+                &args.dataset,
+                row,
+                &camera,
+                &prior,
+                &range,
+                args.overlays.as_deref(),
+            );
+            bar.inc(1);
+            outcome
+        })
+        .collect();
+    bar.finish_and_clear();
+
+    let mut photos = Vec::new();
+    let mut excluded = Vec::new();
+    let mut bars_found = 0;
+    for (row, outcome) in rows.iter().zip(&outcomes) {
+        for warning in &outcome.warnings {
+            eprintln!("warning: {warning}");
+        }
+        match &outcome.photo {
+            Some(photo) if !photo.bars.is_empty() => {
+                bars_found += photo.bars.len();
+                photos.push(photo.clone());
+            }
+            _ => excluded.push(row.image.clone()),
+        }
+    }
+    if photos.is_empty() {
+        anyhow::bail!(
+            "no bar was found in any of the {} photos of {}; check the camera calibration, [camera_prior] in i4.toml, and the overlays (--overlays)",
+            rows.len(),
+            args.dataset.display()
+        );
+    }
+    let file = AxesFile::from_photos(&photos, Some(ToolStamp::of_this_process()));
+    write_file(&args.out, &file.to_json(), overwrite)?;
+    println!(
+        "{} bars in {} of {} photos written to {}",
+        bars_found,
+        photos.len(),
+        rows.len(),
+        args.out.display()
+    );
+    if !excluded.is_empty() {
+        println!("photos excluded (no bar found): {}", excluded.join(", "));
+    }
+    Ok(Outcome::Ok)
+}
+
+fn measure_row(
+    dataset: &Path,
+    row: &legs_csv::LegRow,
+    camera: &legcal_lens::Camera,
+    prior: &Prior,
+    range: &SearchRange,
+    overlays: Option<&Path>,
+) -> PhotoOutcome {
+    let path = dataset.join(&row.image);
+    let grey = match image::open(&path) {
+        Ok(image) => image.to_luma8(),
+        Err(e) => {
+            return PhotoOutcome {
+                photo: None,
+                warnings: vec![format!(
+                    "{}: cannot be read ({e}); photo skipped",
+                    row.image
+                )],
+            }
+        }
+    };
+    if (grey.width(), grey.height()) != (camera.width, camera.height) {
+        return PhotoOutcome {
+            photo: None,
+            warnings: vec![format!(
+                "{}: {}×{} px, but the camera is {}×{}; photo skipped",
+                row.image,
+                grey.width(),
+                grey.height(),
+                camera.width,
+                camera.height
+            )],
+        };
+    }
+    let pixels: Vec<f32> = grey.as_raw().iter().map(|&v| v as f32).collect();
+    let measured = match measure_photo(&pixels, camera, prior, &row.q, range) {
+        Ok(m) => m,
+        Err(e) => {
+            return PhotoOutcome {
+                photo: None,
+                warnings: vec![format!("{}: {e}; photo skipped", row.image)],
+            }
+        }
+    };
+    let mut warnings: Vec<String> = measured
+        .missing
+        .iter()
+        .map(|(leg, side, why)| {
+            format!(
+                "{}: leg {} side {:+} not found: {why}",
+                row.image,
+                leg + 1,
+                side.sign() as i8
+            )
+        })
+        .collect();
+    if let Some(dir) = overlays {
+        let overlay =
+            legcal_limbs::overlay::draw(grey.as_raw(), grey.width(), grey.height(), &measured);
+        let name = dir.join(row.image.replace(['/', '\\'], "_"));
+        if let Err(e) = overlay.save(&name) {
+            warnings.push(format!("{}: overlay not written ({e})", name.display()));
+        }
+    }
+    let bars = measured
+        .bars
+        .iter()
+        .map(|b| BarObservation {
+            leg: b.leg,
+            side: b.side,
+            axis_in_cam: Line3 {
+                point: Point3::from(b.point),
+                dir: b.u,
+            },
+            cov: Some(b.covariance),
+            edge_rms_px: Some(b.edge_rms_px),
+            n_points: Some(b.n_points as u64),
+        })
+        .collect();
+    PhotoOutcome {
+        photo: Some(Photo {
+            image: row.image.clone(),
+            q: row.q,
+            set: row.set,
+            bars,
+        }),
+        warnings,
+    }
+}

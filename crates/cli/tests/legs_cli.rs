@@ -1,0 +1,101 @@
+//! `legcal legs` on a small rendered set with bad photos in it: the rest goes on, each bad
+//! photo is named, and axes.json holds what was found.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
+
+use std::process::{Command, Output};
+
+fn legcal(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_legcal"))
+        .args(args)
+        .output()
+        .expect("the legcal binary runs")
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+#[test]
+fn bad_photos_are_named_and_the_rest_measured() {
+    let dir = tempfile::tempdir().unwrap();
+    let set = dir.path().join("set");
+    let set_str = set.to_str().unwrap();
+    let made = legcal(&[
+        "simulate",
+        "--out",
+        set_str,
+        "--seed",
+        "4",
+        "--lock-photos",
+        "2",
+        "--free-photos",
+        "0",
+        "--board-photos",
+        "5",
+    ]);
+    assert!(made.status.success(), "{}", text(&made.stderr));
+    // The true intrinsics as camera.json (this test is about the photos, not the camera).
+    let camera = dir.path().join("camera.json");
+    std::fs::write(
+        &camera,
+        r#"{"width": 1024, "height": 768, "fx": 780.0, "fy": 780.0, "cx": 515.3, "cy": 380.2,
+            "dist": [-0.30, 0.10, 0.0005, -0.0003, -0.015], "rms_px": 0.03,
+            "std": {"fx": 0.1, "fy": 0.1, "cx": 0.1, "cy": 0.1, "dist": [0, 0, 0, 0, 0]}}"#,
+    )
+    .unwrap();
+    // A missing photo, one that is not an image, and one with no robot in it.
+    std::fs::remove_file(set.join("legs/0002.png")).unwrap();
+    std::fs::write(set.join("legs/0003.png"), b"not a png").unwrap();
+    image::GrayImage::from_pixel(1024, 768, image::Luma([128u8]))
+        .save(set.join("legs/0004.png"))
+        .unwrap();
+    let axes = dir.path().join("axes.json");
+    let overlays = dir.path().join("overlays");
+    let run = legcal(&[
+        "legs",
+        set_str,
+        "--camera",
+        camera.to_str().unwrap(),
+        "--out",
+        axes.to_str().unwrap(),
+        "--overlays",
+        overlays.to_str().unwrap(),
+    ]);
+    let (stdout, stderr) = (text(&run.stdout), text(&run.stderr));
+    assert!(run.status.success(), "{stderr}");
+    assert!(stderr.contains("legs/0002.png: cannot be read"), "{stderr}");
+    assert!(stderr.contains("legs/0003.png: cannot be read"), "{stderr}");
+    assert!(
+        stderr.contains("legs/0004.png: leg 1 side +1 not found"),
+        "{stderr}"
+    );
+    assert!(
+        stdout.contains(
+            "photos excluded (no bar found): legs/0002.png, legs/0003.png, legs/0004.png"
+        ),
+        "{stdout}"
+    );
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&axes).unwrap()).unwrap();
+    let photos = file["photos"].as_array().unwrap();
+    assert_eq!(photos.len(), 5);
+    // Some bars leave the image or hide behind the rails in some poses: most are found.
+    let bars: usize = photos
+        .iter()
+        .map(|p| p["bars"].as_array().unwrap().len())
+        .sum();
+    assert!(bars >= 30, "only {bars} bars in the 5 good photos");
+    assert!(overlays.join("legs_0001.png").is_file());
+    // Nothing is overwritten without --force.
+    let again = legcal(&[
+        "legs",
+        set_str,
+        "--camera",
+        camera.to_str().unwrap(),
+        "--out",
+        axes.to_str().unwrap(),
+    ]);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(text(&again.stderr).contains("--force"));
+}

@@ -1,0 +1,234 @@
+//! Sub-pixel limb points at each station (profile fit on the pixels themselves), and the limb
+//! lines in normalized coordinates.
+
+use legcal_lens::Camera;
+use nalgebra::{Matrix3, Vector2, Vector3};
+
+use crate::predict::{Station, STATION_SPACING_PX};
+use crate::profile::{fit, Samples};
+
+/// Pixels this far outside the bar on each side enter the profile, px.
+const BACKGROUND_MARGIN_PX: f64 = 6.0;
+
+/// A grey photo as `f64` rows.
+pub struct Photo<'a> {
+    pub pixels: &'a [f32],
+    pub width: usize,
+    pub height: usize,
+}
+
+/// The two limb points of one station, in pixels, and their standard deviations.
+#[derive(Clone, Copy, Debug)]
+pub struct LimbPair {
+    pub points: [Vector2<f64>; 2],
+    pub std_px: [f64; 2],
+    pub sigma: f64,
+    pub theta: f64,
+    pub rms: f64,
+}
+
+/// The pixels around a station: position across the bar (px from the station centre along its
+/// normal) and grey level, for a piece of bar one station long.
+fn samples_at(photo: &Photo, s: &Station) -> Samples {
+    let along = Vector2::new(-s.normal.y, s.normal.x);
+    let half_length = STATION_SPACING_PX / 2.0;
+    let reach = s.half_width + BACKGROUND_MARGIN_PX;
+    let extent = reach + half_length;
+    let (x0, x1) = (
+        (s.centre.x - extent).floor().max(0.0) as usize,
+        ((s.centre.x + extent).ceil() as usize).min(photo.width - 1),
+    );
+    let (y0, y1) = (
+        (s.centre.y - extent).floor().max(0.0) as usize,
+        ((s.centre.y + extent).ceil() as usize).min(photo.height - 1),
+    );
+    let mut samples = Samples::default();
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let d = Vector2::new(x as f64, y as f64) - s.centre;
+            let a = d.dot(&along);
+            let across = d.dot(&s.normal);
+            if a.abs() <= half_length && across.abs() <= reach {
+                samples.x.push(across);
+                samples.value.push(photo.pixels[y * photo.width + x] as f64);
+            }
+        }
+    }
+    samples
+}
+
+/// Why a station gives no limb points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StationReject {
+    NearImageBorder,
+    NoFit,
+    WrongWidth,
+    Moved,
+    LowContrast,
+    PoorFit,
+}
+
+/// Fits one station: limbs, blur and light angle; or the limbs only, with `(σ, θ)` held.
+pub fn limb_pair(
+    photo: &Photo,
+    s: &Station,
+    shape: Option<(f64, f64)>,
+) -> Result<LimbPair, StationReject> {
+    let reach = s.half_width + BACKGROUND_MARGIN_PX + STATION_SPACING_PX;
+    if s.centre.x < reach
+        || s.centre.y < reach
+        || s.centre.x > photo.width as f64 - 1.0 - reach
+        || s.centre.y > photo.height as f64 - 1.0 - reach
+    {
+        return Err(StationReject::NearImageBorder);
+    }
+    let samples = samples_at(photo, s);
+    // Without a shape, fit the blur and the light angle too, from three light angles (the
+    // angle has local minima), keeping the best; with one, hold it and fit the limbs only.
+    let starts: &[(f64, f64)] = match &shape {
+        Some(held) => std::slice::from_ref(held),
+        None => &[(1.0, -0.5), (1.0, 0.0), (1.0, 0.5)],
+    };
+    let f = starts
+        .iter()
+        .filter_map(|(sigma, theta)| {
+            fit(&samples, 0.0, s.half_width, *sigma, *theta, shape.is_none())
+        })
+        .min_by(|a, b| a.rms.total_cmp(&b.rms))
+        .ok_or(StationReject::NoFit)?;
+    // The search places the limbs where the gradient peaks, inside the silhouette of a
+    // shaded bar: the fitted width may be well above the searched one, not far below it.
+    let ratio = f.half_width / s.half_width;
+    if !(0.75..=1.6).contains(&ratio) {
+        return Err(StationReject::WrongWidth);
+    }
+    if f.centre.abs() > 3.0 {
+        return Err(StationReject::Moved);
+    }
+    if f.contrast < 8.0 {
+        return Err(StationReject::LowContrast);
+    }
+    if f.limb_contrast.iter().any(|c| *c < (4.0 * f.rms).max(6.0)) {
+        return Err(StationReject::LowContrast);
+    }
+    if f.rms > 0.25 * f.contrast {
+        return Err(StationReject::PoorFit);
+    }
+    let first = s.centre + s.normal * (f.centre - f.half_width);
+    let second = s.centre + s.normal * (f.centre + f.half_width);
+    Ok(LimbPair {
+        points: [first, second],
+        std_px: f.limb_std,
+        sigma: f.sigma,
+        theta: f.theta,
+        rms: f.rms,
+    })
+}
+
+/// A limb line: the unit normal of its interpretation plane (camera frame) and its covariance
+/// (3×3, rank 2), from undistorted edge points.
+#[derive(Clone, Debug)]
+pub struct LimbLine {
+    pub normal: Vector3<f64>,
+    pub covariance: Matrix3<f64>,
+    /// RMS distance of the used points from the line, px.
+    pub rms_px: f64,
+    pub points_used: usize,
+    /// The edge points used (pixels, distorted) for overlays.
+    pub points_px: Vec<Vector2<f64>>,
+}
+
+/// Fits the plane through the optical centre and the edge points (weighted, with 3-σ
+/// rejection). `None` with fewer than 8 points.
+pub fn fit_limb_line(camera: &Camera, points: &[(Vector2<f64>, f64)]) -> Option<LimbLine> {
+    let f = (camera.fx * camera.fy).sqrt();
+    let rays: Vec<(Vector3<f64>, f64, Vector2<f64>)> = points
+        .iter()
+        .filter_map(|(p, std)| {
+            let xy = camera.undistort_normalized(*p)?;
+            Some((Vector3::new(xy.x, xy.y, 1.0), std.max(0.01), *p))
+        })
+        .collect();
+    let mut used: Vec<bool> = vec![true; rays.len()];
+    let mut normal = Vector3::zeros();
+    for _ in 0..4 {
+        let mut m = Matrix3::zeros();
+        let mut count = 0;
+        for ((r, std, _), keep) in rays.iter().zip(&used) {
+            if *keep {
+                // Weight: 1/σ² with σ in normalized units (px / f).
+                let w = (f / std).powi(2);
+                m += r * r.transpose() * w;
+                count += 1;
+            }
+        }
+        if count < 8 {
+            return None;
+        }
+        let eigen = m.symmetric_eigen();
+        let k = eigen.eigenvalues.imin();
+        normal = eigen.eigenvectors.column(k).into_owned();
+        // Distances in px; reject beyond 3 robust σ (at least 0.3 px).
+        let scale = (normal.x.powi(2) + normal.y.powi(2)).sqrt();
+        let residuals: Vec<f64> = rays
+            .iter()
+            .map(|(r, _, _)| normal.dot(r) / scale * f)
+            .collect();
+        let mut absolute: Vec<f64> = residuals
+            .iter()
+            .zip(&used)
+            .filter(|(_, k)| **k)
+            .map(|(r, _)| r.abs())
+            .collect();
+        absolute.sort_by(f64::total_cmp);
+        let mad = absolute[absolute.len() / 2] * 1.4826;
+        let limit = (3.0 * mad).max(0.3);
+        let next: Vec<bool> = residuals.iter().map(|r| r.abs() <= limit).collect();
+        if next == used {
+            break;
+        }
+        used = next;
+    }
+    let scale = (normal.x.powi(2) + normal.y.powi(2)).sqrt();
+    let mut m = Matrix3::zeros();
+    let mut chi2 = 0.0;
+    let mut sum2 = 0.0;
+    let mut count = 0usize;
+    let mut points_px = Vec::new();
+    for ((r, std, p), keep) in rays.iter().zip(&used) {
+        if *keep {
+            let w = (f / std).powi(2);
+            m += r * r.transpose() * w;
+            let d = normal.dot(r) / scale;
+            chi2 += d * d * w;
+            sum2 += (d * f).powi(2);
+            count += 1;
+            points_px.push(*p);
+        }
+    }
+    if count < 8 {
+        return None;
+    }
+    // The residual in normalized units is n·r / scale: the information about n is
+    // Σ w r rᵀ / scale², restricted to the plane ⊥ n; scaled by the reduced χ².
+    let reduced = (chi2 / (count as f64 - 2.0).max(1.0)).max(1e-12);
+    let projector = Matrix3::identity() - normal * normal.transpose();
+    let info = projector * (m / (scale * scale)) * projector;
+    let eigen = info.symmetric_eigen();
+    let mut covariance = Matrix3::zeros();
+    for k in 0..3 {
+        let value = eigen.eigenvalues[k];
+        let v = eigen.eigenvectors.column(k);
+        // The direction along n carries no information (the normal is unit): leave it out.
+        if value > 1e-9 * eigen.eigenvalues.max() && v.dot(&normal).abs() < 0.5 {
+            covariance += v * v.transpose() * (reduced / value);
+        }
+    }
+    Some(LimbLine {
+        normal,
+        covariance,
+        rms_px: (sum2 / count as f64).sqrt(),
+        points_used: count,
+        points_px,
+    })
+}

@@ -1,0 +1,284 @@
+//! Limb edges of every bar in a leg photo, and the bars' axes in the camera frame.
+//!
+//! Per photo ([`measure_photo`]): predict each bar from the prior ([`predict`]), find the bars
+//! on the photo's gradient, coarse to fine ([`search`]), fit the intensity profile across each
+//! bar at every station for sub-pixel limb points ([`profile`], [`fine`]), fit each limb's
+//! plane through the optical centre in undistorted coordinates, and turn each parallelogram's
+//! limb planes into its bars' axes ([`axis`]). The method: `docs/math/limbs.md`.
+
+pub mod axis;
+pub mod fine;
+pub mod overlay;
+pub mod predict;
+pub mod profile;
+pub mod search;
+
+use legcal_lens::Camera;
+use legcal_model::{Joints, Side};
+use nalgebra::{Matrix6, Vector2, Vector3};
+
+use crate::fine::{fit_limb_line, limb_pair, LimbLine, Photo};
+pub use crate::predict::{BarPrediction, Prior, Station};
+pub use crate::search::SearchRange;
+
+/// Fewest fitted stations for a bar to count as found.
+pub const MIN_STATIONS: usize = 12;
+
+/// One bar as measured.
+#[derive(Clone, Debug)]
+pub struct BarMeasurement {
+    /// 0-based leg.
+    pub leg: usize,
+    pub side: Side,
+    pub u: Vector3<f64>,
+    pub point: Vector3<f64>,
+    pub covariance: Matrix6<f64>,
+    /// The two limb lines (normals oriented towards the bar).
+    pub limbs: [LimbLine; 2],
+    /// RMS of the edge points' distances to their limb lines, px.
+    pub edge_rms_px: f64,
+    pub n_points: usize,
+}
+
+/// What one photo gave.
+#[derive(Clone, Debug, Default)]
+pub struct PhotoMeasurement {
+    pub bars: Vec<BarMeasurement>,
+    /// The predicted stations of every bar (for overlays).
+    pub predicted: Vec<BarPrediction>,
+    /// Where the search placed them.
+    pub located: Vec<Vec<Station>>,
+    /// Bars not found, with the reason.
+    pub missing: Vec<(usize, Side, String)>,
+}
+
+/// Distance from `p` to the polyline of a bar's station centres.
+fn distance_to_bar(p: &Vector2<f64>, stations: &[Station]) -> f64 {
+    stations
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0].centre, w[1].centre);
+            let d = b - a;
+            let t = ((p - a).dot(&d) / d.norm_squared().max(1e-12)).clamp(0.0, 1.0);
+            (a + d * t - p).norm()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// A straight line `y = a + b x` through points, refitted without those beyond 3 robust σ;
+/// the median when there are too few points.
+fn robust_line(points: &[(f64, f64)]) -> impl Fn(f64) -> f64 {
+    let mut keep: Vec<bool> = vec![true; points.len()];
+    let (mut a, mut b) = (0.0, 0.0);
+    for _ in 0..4 {
+        let used: Vec<&(f64, f64)> = points
+            .iter()
+            .zip(&keep)
+            .filter(|(_, k)| **k)
+            .map(|(p, _)| p)
+            .collect();
+        let n = used.len() as f64;
+        if used.len() < 4 {
+            let mut ys: Vec<f64> = points.iter().map(|p| p.1).collect();
+            ys.sort_by(f64::total_cmp);
+            a = ys.get(ys.len() / 2).copied().unwrap_or(0.0);
+            b = 0.0;
+            break;
+        }
+        let mx = used.iter().map(|p| p.0).sum::<f64>() / n;
+        let my = used.iter().map(|p| p.1).sum::<f64>() / n;
+        let sxx = used.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+        let sxy = used.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>();
+        b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+        a = my - b * mx;
+        let mut residuals: Vec<f64> = points.iter().map(|p| (p.1 - a - b * p.0).abs()).collect();
+        let next: Vec<bool> = {
+            let mut sorted = residuals.clone();
+            sorted.sort_by(f64::total_cmp);
+            let limit = (3.0 * 1.4826 * sorted[sorted.len() / 2]).max(0.02);
+            residuals.iter_mut().map(|r| *r <= limit).collect()
+        };
+        if next == keep {
+            break;
+        }
+        keep = next;
+    }
+    move |x| a + b * x
+}
+
+/// Measures one photo (grey levels, row-major) with the calibrated camera.
+pub fn measure_photo(
+    pixels: &[f32],
+    camera: &Camera,
+    prior: &Prior,
+    q: &Joints,
+    range: &SearchRange,
+) -> Result<PhotoMeasurement, String> {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    if pixels.len() != w * h {
+        return Err(format!(
+            "the photo is {} pixels, the camera {}×{}; was it taken by this camera?",
+            pixels.len(),
+            w,
+            h
+        ));
+    }
+    let predicted = predict::predict(camera, prior, q)?;
+    let gradient = search::Gradient::new(pixels, w, h, 1.0);
+    let broad = search::Gradient::new(pixels, w, h, 2.5);
+    let centre = Vector2::new(camera.cx, camera.cy);
+    let located = search::locate(&gradient, &broad, &predicted, range, centre);
+    let photo = Photo {
+        pixels,
+        width: w,
+        height: h,
+    };
+    let r = prior.legs.bar_radius;
+    let mut out = PhotoMeasurement {
+        predicted: predicted.clone(),
+        located: located.clone(),
+        ..PhotoMeasurement::default()
+    };
+    // Limb lines of each bar.
+    let mut lines: Vec<Option<[LimbLine; 2]>> = Vec::with_capacity(predicted.len());
+    for (b, stations) in located.iter().enumerate() {
+        let reason = |text: String| (predicted[b].leg, predicted[b].side, text);
+        if stations.len() < MIN_STATIONS {
+            out.missing.push(reason(format!(
+                "outside the photo or too short in it ({} stations predicted)",
+                stations.len()
+            )));
+            lines.push(None);
+            continue;
+        }
+        // Stations where another bar comes close are left out (crossings, the other bar of
+        // the parallelogram near the joints).
+        let clear: Vec<&Station> = stations
+            .iter()
+            .filter(|s| {
+                located.iter().enumerate().all(|(o, other)| {
+                    o == b
+                        || other.is_empty()
+                        || distance_to_bar(&s.centre, other)
+                            > s.half_width + other[other.len() / 2].half_width + 8.0
+                })
+            })
+            .collect();
+        // First pass with the blur and light angle free, then all stations with the bar's
+        // medians.
+        let first: Vec<(usize, f64, f64)> = clear
+            .iter()
+            .enumerate()
+            .step_by(5)
+            .filter_map(|(i, s)| {
+                limb_pair(&photo, s, None)
+                    .ok()
+                    .map(|p| (i, p.sigma, p.theta))
+            })
+            .collect();
+        if first.len() < 3 {
+            out.missing.push(reason(format!(
+                "no bar profile found ({} of {} stations clear of other bars)",
+                clear.len(),
+                stations.len()
+            )));
+            lines.push(None);
+            continue;
+        }
+        // The bar's blur (one value) and light angle (it turns along the bar with the viewing
+        // direction: a robust straight line over the stations), then every station with
+        // those held.
+        let mut sigmas: Vec<f64> = first.iter().map(|f| f.1).collect();
+        sigmas.sort_by(f64::total_cmp);
+        let sigma = sigmas[sigmas.len() / 2];
+        let theta_at = robust_line(&first.iter().map(|f| (f.0 as f64, f.2)).collect::<Vec<_>>());
+        let pairs: Vec<_> = clear
+            .iter()
+            .enumerate()
+            .filter_map(|(i, s)| {
+                let shape = Some((sigma, theta_at(i as f64)));
+                limb_pair(&photo, s, shape).ok()
+            })
+            .collect();
+        if pairs.len() < MIN_STATIONS {
+            out.missing.push(reason(format!(
+                "only {} stations fitted (of {} clear)",
+                pairs.len(),
+                clear.len()
+            )));
+            lines.push(None);
+            continue;
+        }
+        let edge = |k: usize| -> Vec<(Vector2<f64>, f64)> {
+            pairs.iter().map(|p| (p.points[k], p.std_px[k])).collect()
+        };
+        let (Some(mut l0), Some(mut l1)) = (
+            fit_limb_line(camera, &edge(0)),
+            fit_limb_line(camera, &edge(1)),
+        ) else {
+            out.missing
+                .push(reason("limb lines could not be fitted".into()));
+            lines.push(None);
+            continue;
+        };
+        // Orient both normals towards the bar: positive on the ray through its middle.
+        let middle = pairs[pairs.len() / 2];
+        let Some(mid) = camera.undistort_normalized((middle.points[0] + middle.points[1]) / 2.0)
+        else {
+            lines.push(None);
+            continue;
+        };
+        let ray = Vector3::new(mid.x, mid.y, 1.0);
+        for line in [&mut l0, &mut l1] {
+            if line.normal.dot(&ray) < 0.0 {
+                line.normal = -line.normal;
+            }
+        }
+        lines.push(Some([l0, l1]));
+    }
+    // Axes, parallelogram by parallelogram.
+    for leg in 0..4 {
+        let index = |side: Side| {
+            predicted
+                .iter()
+                .position(|p| p.leg == leg && p.side == side)
+        };
+        let (Some(plus), Some(minus)) = (index(Side::Plus), index(Side::Minus)) else {
+            continue;
+        };
+        let hint = predicted[plus].u_in_cam;
+        let pair = [
+            lines[plus].as_ref().map(|l| [&l[0], &l[1]]),
+            lines[minus].as_ref().map(|l| [&l[0], &l[1]]),
+        ];
+        let results = axis::axes(&pair, r, &hint);
+        for (k, (b, side)) in [(plus, Side::Plus), (minus, Side::Minus)]
+            .into_iter()
+            .enumerate()
+        {
+            let (Some((axis, covariance)), Some(limbs)) = (results[k], lines[b].clone()) else {
+                if lines[b].is_some() {
+                    out.missing
+                        .push((leg, side, "the limb planes are parallel".into()));
+                }
+                continue;
+            };
+            let n_points = limbs[0].points_used + limbs[1].points_used;
+            let edge_rms_px = ((limbs[0].rms_px.powi(2) * limbs[0].points_used as f64
+                + limbs[1].rms_px.powi(2) * limbs[1].points_used as f64)
+                / n_points as f64)
+                .sqrt();
+            out.bars.push(BarMeasurement {
+                leg,
+                side,
+                u: axis.u,
+                point: axis.point,
+                covariance,
+                limbs,
+                edge_rms_px,
+                n_points,
+            });
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,60 @@
+//! An overlay a person can check by eye: the photo in grey, the predicted limbs in blue, where
+//! the search placed them in yellow, and the fitted edge points in green (first limb) and
+//! magenta (second), each bar labelled by a short tick of its leg's colour at its middle.
+
+use image::{Rgb, RgbImage};
+use nalgebra::Vector2;
+
+use crate::PhotoMeasurement;
+
+fn put(image: &mut RgbImage, p: Vector2<f64>, colour: [u8; 3]) {
+    let (x, y) = (p.x.round(), p.y.round());
+    if x >= 0.0 && y >= 0.0 && (x as u32) < image.width() && (y as u32) < image.height() {
+        image.put_pixel(x as u32, y as u32, Rgb(colour));
+    }
+}
+
+/// Draws the measurement over the grey photo.
+pub fn draw(grey: &[u8], width: u32, height: u32, measured: &PhotoMeasurement) -> RgbImage {
+    let mut image = RgbImage::from_fn(width, height, |x, y| {
+        let v = grey[(y * width + x) as usize] / 2 + 40;
+        Rgb([v, v, v])
+    });
+    for bar in &measured.predicted {
+        for s in &bar.stations {
+            put(
+                &mut image,
+                s.centre - s.normal * s.half_width,
+                [60, 120, 255],
+            );
+            put(
+                &mut image,
+                s.centre + s.normal * s.half_width,
+                [60, 120, 255],
+            );
+        }
+    }
+    for stations in &measured.located {
+        for s in stations {
+            put(
+                &mut image,
+                s.centre - s.normal * s.half_width,
+                [255, 220, 0],
+            );
+            put(
+                &mut image,
+                s.centre + s.normal * s.half_width,
+                [255, 220, 0],
+            );
+        }
+    }
+    for bar in &measured.bars {
+        for (k, limb) in bar.limbs.iter().enumerate() {
+            let colour = if k == 0 { [0, 255, 0] } else { [255, 0, 255] };
+            for p in &limb.points_px {
+                put(&mut image, *p, colour);
+            }
+        }
+    }
+    image
+}

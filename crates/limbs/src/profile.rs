@@ -1,0 +1,445 @@
+//! The intensity profile across a shaded cylinder, blurred, and its fit.
+//!
+//! Across the silhouette, at `ξ = (x − c)/w ∈ [−1, 1]` (`c` the centre, `w` the half-width in
+//! px), a Lambert cylinder's surface normal is `(ξ, √(1 − ξ²))` in (lateral, towards the
+//! camera) coordinates, so its radiance is linear in `1, ξ, √(1 − ξ²)`. Outside, the
+//! background is a constant on each side. The photo is that profile convolved with the PSF and
+//! the pixel (a Gaussian of standard deviation `σ` stands for both), so
+//!
+//! ```text
+//! I(x) = bL·ΦL + bR·ΦR + A·B1 + B·Bξ + C·Bs
+//! ```
+//!
+//! with the blurred basis functions below: `ΦL, ΦR, B1, Bξ` in closed form (normal CDF and
+//! density), `Bs` from a table of `T(t, s) = ∫ √(1 − ξ²) φ((t − ξ)/s)/s dξ` over `ξ ∈ [−1, 1]`.
+//! The five amplitudes are linear and solved in closed form for each `(c, w, σ)` (variable
+//! projection); `(c, w)` (and `σ` when asked) by Gauss–Newton. The limbs are `c ± w`: where the
+//! silhouette ends, not where the gradient peaks (on a shaded bar the gradient peaks inside).
+
+use std::sync::OnceLock;
+
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+
+fn normal_cdf(z: f64) -> f64 {
+    0.5 * erfc(-z / std::f64::consts::SQRT_2)
+}
+
+fn normal_pdf(z: f64) -> f64 {
+    (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt()
+}
+
+/// Complementary error function (the Chebyshev approximation `erfcc` of Numerical Recipes,
+/// relative error below 1.2e-7 everywhere: enough for a profile model).
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87
+                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
+    if x >= 0.0 {
+        r
+    } else {
+        2.0 - r
+    }
+}
+
+/// The table of `T(t, s)`: `t` from −T_MAX to T_MAX, `ln s` from ln S_MIN to ln S_MAX.
+struct SqrtTable {
+    values: Vec<f64>,
+}
+
+const T_MAX: f64 = 5.0;
+const T_STEPS: usize = 2000;
+const S_MIN: f64 = 0.005;
+const S_MAX: f64 = 2.0;
+const S_STEPS: usize = 96;
+
+fn sqrt_table() -> &'static SqrtTable {
+    static TABLE: OnceLock<SqrtTable> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        // Gauss–Chebyshev of the second kind integrates √(1 − ξ²) f(ξ) with the weight exactly.
+        let nodes = 600;
+        let quad: Vec<(f64, f64)> = (1..=nodes)
+            .map(|i| {
+                let angle = i as f64 * std::f64::consts::PI / (nodes as f64 + 1.0);
+                (
+                    angle.cos(),
+                    std::f64::consts::PI / (nodes as f64 + 1.0) * angle.sin().powi(2),
+                )
+            })
+            .collect();
+        let mut values = Vec::with_capacity((T_STEPS + 1) * (S_STEPS + 1));
+        for k in 0..=S_STEPS {
+            let s = (S_MIN.ln() + (S_MAX.ln() - S_MIN.ln()) * k as f64 / S_STEPS as f64).exp();
+            for i in 0..=T_STEPS {
+                let t = -T_MAX + 2.0 * T_MAX * i as f64 / T_STEPS as f64;
+                let value = if s < 0.02 {
+                    // Nodes too sparse for the kernel: the blur of the half-disc profile is
+                    // the profile itself to this accuracy, away from the ends, and a
+                    // closed-form edge near them would matter less than 1e-3.
+                    sharp_blur(t, s)
+                } else {
+                    quad.iter()
+                        .map(|(xi, w)| w * normal_pdf((t - xi) / s) / s)
+                        .sum::<f64>()
+                };
+                values.push(value);
+            }
+        }
+        SqrtTable { values }
+    })
+}
+
+/// `T(t, s)` for a very narrow kernel: direct integration on a fine grid.
+fn sharp_blur(t: f64, s: f64) -> f64 {
+    let steps = 400;
+    let (lo, hi) = ((t - 6.0 * s).max(-1.0), (t + 6.0 * s).min(1.0));
+    if hi <= lo {
+        return 0.0;
+    }
+    let h = (hi - lo) / steps as f64;
+    (0..steps)
+        .map(|k| {
+            let xi = lo + (k as f64 + 0.5) * h;
+            (1.0 - xi * xi).max(0.0).sqrt() * normal_pdf((t - xi) / s) / s * h
+        })
+        .sum()
+}
+
+fn table_value(t: f64, s: f64) -> f64 {
+    let table = sqrt_table();
+    let s = s.clamp(S_MIN, S_MAX);
+    if t.abs() >= T_MAX {
+        return 0.0;
+    }
+    let fs = (s.ln() - S_MIN.ln()) / (S_MAX.ln() - S_MIN.ln()) * S_STEPS as f64;
+    let ft = (t + T_MAX) / (2.0 * T_MAX) * T_STEPS as f64;
+    let (ks, kt) = (
+        (fs.floor() as usize).min(S_STEPS - 1),
+        (ft.floor() as usize).min(T_STEPS - 1),
+    );
+    let (a, b) = (fs - ks as f64, ft - kt as f64);
+    let at = |k: usize, i: usize| table.values[k * (T_STEPS + 1) + i];
+    (1.0 - a) * ((1.0 - b) * at(ks, kt) + b * at(ks, kt + 1))
+        + a * ((1.0 - b) * at(ks + 1, kt) + b * at(ks + 1, kt + 1))
+}
+
+/// 12-point Gauss–Legendre nodes and weights on [−1, 1].
+const GL12: [(f64, f64); 6] = [
+    (0.125_233_408_511_469, 0.249_147_045_813_403),
+    (0.367_831_498_998_180, 0.233_492_536_538_355),
+    (0.587_317_954_286_617, 0.203_167_426_723_066),
+    (0.769_902_674_194_305, 0.160_078_328_543_346),
+    (0.904_117_256_370_475, 0.106_939_325_995_318),
+    (0.981_560_634_246_719, 0.047_175_336_386_512),
+];
+
+/// `∫_{−1}^{ξa} √(1 − ξ²) φ((t − ξ)/s)/s dξ`, with `ξ = −1 + v²` (smooth in `v`).
+fn sliver(t: f64, s: f64, xi_a: f64) -> f64 {
+    let top = (1.0 + xi_a).max(0.0).sqrt();
+    // Nothing to integrate, or the kernel is more than 7 widths from the sliver.
+    if top <= 0.0 || t > xi_a + 7.0 * s || t < -1.0 - 7.0 * s {
+        return 0.0;
+    }
+    let half = top / 2.0;
+    let mut sum = 0.0;
+    for (node, weight) in GL12 {
+        for v in [half * (1.0 - node), half * (1.0 + node)] {
+            let xi = -1.0 + v * v;
+            sum +=
+                weight * 2.0 * v * v * (2.0 - v * v).max(0.0).sqrt() * normal_pdf((t - xi) / s) / s;
+        }
+    }
+    sum * half
+}
+
+/// `∫_{a}^{b} ξ φ((t − ξ)/s)/s dξ`.
+fn blurred_linear(t: f64, s: f64, a: f64, b: f64) -> f64 {
+    let (za, zb) = ((a - t) / s, (b - t) / s);
+    t * (normal_cdf(zb) - normal_cdf(za)) + s * (normal_pdf(za) - normal_pdf(zb))
+}
+
+/// The four blurred basis functions at `x`: background left, background right, a uniform
+/// (ambient) silhouette, and the Lambert term `max(0, sin θ·ξ + cos θ·√(1 − ξ²))` of a light at
+/// angle `θ` from the viewing direction in the bar's cross-section (clamped where the
+/// surface turns away from the light).
+fn basis(x: f64, c: f64, w: f64, sigma: f64, theta: f64) -> [f64; 4] {
+    let (a, b) = (c - w, c + w);
+    let left = normal_cdf((a - x) / sigma);
+    let right = normal_cdf((x - b) / sigma);
+    let inside = 1.0 - left - right;
+    let (t, s) = ((x - c) / w, sigma / w);
+    let (sin, cos) = theta.sin_cos();
+    let lambert = if theta >= 0.0 {
+        // Lit over [−cos θ, 1].
+        let xi0 = -cos;
+        sin * blurred_linear(t, s, xi0, 1.0) + cos * (table_value(t, s) - sliver(t, s, xi0))
+    } else {
+        // Lit over [−1, cos θ]: the mirror image.
+        let xi1 = cos;
+        sin * blurred_linear(t, s, -1.0, xi1) + cos * (table_value(t, s) - sliver(-t, s, -xi1))
+    };
+    [left, right, inside, lambert]
+}
+
+/// One profile's samples: signed position across the bar (px) and grey level.
+#[derive(Clone, Debug, Default)]
+pub struct Samples {
+    pub x: Vec<f64>,
+    pub value: Vec<f64>,
+}
+
+/// A fitted profile.
+#[derive(Clone, Copy, Debug)]
+pub struct ProfileFit {
+    pub centre: f64,
+    pub half_width: f64,
+    pub sigma: f64,
+    /// Light angle in the bar's cross-section, rad.
+    pub theta: f64,
+    /// Standard deviations of the two limbs `c − w`, `c + w` (px), from the fit's covariance.
+    pub limb_std: [f64; 2],
+    /// RMS of the residuals, grey levels.
+    pub rms: f64,
+    /// Contrast between the bar's inside and the backgrounds (grey levels), for rejecting
+    /// fits that found no bar.
+    pub contrast: f64,
+    /// Contrast of each limb: the bar's level just inside it against the background beside
+    /// it (grey levels). A limb with none is not seen, whatever the fit says.
+    pub limb_contrast: [f64; 2],
+}
+
+/// Residuals and linear amplitudes for `(c, w, σ)`.
+fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<(DVector<f64>, [f64; 4])> {
+    let n = samples.x.len();
+    let mut design = DMatrix::zeros(n, 4);
+    for (i, &x) in samples.x.iter().enumerate() {
+        let row = basis(x, p[0], p[1], p[2], p[3]);
+        for (k, v) in row.iter().enumerate() {
+            design[(i, k)] = *v;
+        }
+    }
+    let y = DVector::from_column_slice(&samples.value);
+    // Small ridge: keeps the amplitudes defined when a basis function is nearly absent.
+    let mut normal = design.transpose() * &design;
+    for k in 0..4 {
+        normal[(k, k)] += 1e-9 * (1.0 + normal[(k, k)]);
+    }
+    let amplitudes = normal.cholesky()?.solve(&(design.transpose() * &y));
+    let residual = y - design * &amplitudes;
+    Some((residual, std::array::from_fn(|k| amplitudes[k])))
+}
+
+/// Fits the profile from a start `(c, w)`; the blur `sigma` and light angle `theta` are fitted
+/// too when `fit_shape` is true, else held.
+pub fn fit(
+    samples: &Samples,
+    c0: f64,
+    w0: f64,
+    sigma0: f64,
+    theta0: f64,
+    fit_shape: bool,
+) -> Option<ProfileFit> {
+    let n = samples.x.len();
+    if n < 12 || w0 <= 0.5 {
+        return None;
+    }
+    let mut p = SVector::<f64, 4>::new(c0, w0, sigma0, theta0);
+    let free = if fit_shape { 4 } else { 2 };
+    let clamp = |q: &mut SVector<f64, 4>| {
+        q[1] = q[1].max(0.6);
+        q[2] = q[2].clamp(0.2, 5.0);
+        q[3] = q[3].clamp(-1.5, 1.5);
+    };
+    let cost = |p: &SVector<f64, 4>| project(samples, p).map(|(r, _)| r.norm_squared());
+    let mut current = cost(&p)?;
+    let mut lambda = 1e-3;
+    let jacobian =
+        |p: &SVector<f64, 4>, r0: &DVector<f64>, columns: usize| -> Option<DMatrix<f64>> {
+            let mut jac = DMatrix::zeros(n, columns);
+            for k in 0..columns {
+                let h = 1e-4;
+                let mut q = *p;
+                q[k] += h;
+                let (r1, _) = project(samples, &q)?;
+                jac.set_column(k, &((r1 - r0) / h));
+            }
+            Some(jac)
+        };
+    for _ in 0..20 {
+        let (r0, _) = project(samples, &p)?;
+        let jac = jacobian(&p, &r0, free)?;
+        let jtj = jac.transpose() * &jac;
+        let jtr = jac.transpose() * &r0;
+        let mut improved = false;
+        let mut small = false;
+        for _ in 0..8 {
+            let mut damped = jtj.clone();
+            for k in 0..free {
+                damped[(k, k)] *= 1.0 + lambda;
+                damped[(k, k)] += 1e-12;
+            }
+            let Some(step) = damped.cholesky().map(|ch| ch.solve(&(-&jtr))) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let mut q = p;
+            for k in 0..free {
+                q[k] += step[k];
+            }
+            clamp(&mut q);
+            if let Some(c) = cost(&q) {
+                if c < current {
+                    small = step.norm() < 1e-4 || (current - c) < 1e-7 * current;
+                    p = q;
+                    current = c;
+                    lambda = (lambda * 0.3).max(1e-9);
+                    improved = true;
+                    break;
+                }
+            }
+            lambda *= 10.0;
+        }
+        if !improved || small || lambda > 1e8 {
+            break;
+        }
+    }
+    let (residual, amplitudes) = project(samples, &p)?;
+    let dof = (n as f64 - (4 + free) as f64).max(1.0);
+    let variance = residual.norm_squared() / dof;
+    // Covariance of (c, w) from the Gauss–Newton Hessian of the projected problem.
+    let jac = jacobian(&p, &residual, 2)?;
+    let info: SMatrix<f64, 2, 2> = SMatrix::from_iterator((jac.transpose() * &jac).iter().copied());
+    let cov = info.try_inverse()? * variance;
+    // Var(c ∓ w) = Var c + Var w ∓ 2 Cov(c, w).
+    let limb_std = [
+        (cov[(0, 0)] + cov[(1, 1)] - 2.0 * cov[(0, 1)])
+            .max(0.0)
+            .sqrt(),
+        (cov[(0, 0)] + cov[(1, 1)] + 2.0 * cov[(0, 1)])
+            .max(0.0)
+            .sqrt(),
+    ];
+    let [left, right, inside, lambert] = amplitudes;
+    // The bar's level at its middle against the backgrounds.
+    let bar_level = inside + lambert * p[3].cos();
+    let contrast = (bar_level - (left + right) / 2.0).abs();
+    let sin = p[3].sin();
+    // At ξ = ∓1 the Lambert term is max(0, ∓sin θ) (the √ term vanishes).
+    let limb_contrast = [
+        (inside + lambert * (-sin).max(0.0) - left).abs(),
+        (inside + lambert * sin.max(0.0) - right).abs(),
+    ];
+    Some(ProfileFit {
+        limb_contrast,
+        centre: p[0],
+        half_width: p[1],
+        sigma: p[2],
+        theta: p[3],
+        limb_std,
+        rms: variance.sqrt(),
+        contrast,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A profile rendered by brute force: the shaded half-disc and backgrounds, box-integrated
+    /// over each 1-px sample and blurred by a Gaussian (fine numerical convolution).
+    fn brute_force(c: f64, w: f64, psf: f64, theta: f64, xs: &[f64]) -> Vec<f64> {
+        let (bl, br, a, k) = (40.0, 60.0, 50.0, 150.0);
+        let radiance = |y: f64| {
+            let xi = (y - c) / w;
+            if xi < -1.0 {
+                bl
+            } else if xi > 1.0 {
+                br
+            } else {
+                a + k * (theta.sin() * xi + theta.cos() * (1.0 - xi * xi).sqrt()).max(0.0)
+            }
+        };
+        xs.iter()
+            .map(|&x| {
+                let mut sum = 0.0;
+                let mut weight = 0.0;
+                let steps = 4000;
+                for k in 0..steps {
+                    // Pixel box [x − ½, x + ½] convolved with the PSF: integrate both.
+                    let u = -0.5 + (k as f64 + 0.5) / steps as f64;
+                    for m in -24..=24 {
+                        let z = m as f64 / 6.0;
+                        let g = normal_pdf(z);
+                        sum += g * radiance(x + u + z * psf);
+                        weight += g;
+                    }
+                }
+                sum / weight
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_fit_finds_the_silhouette_not_the_gradient_peak() {
+        for (c, w, psf, theta) in [
+            (0.3, 4.0, 0.7, 0.0),
+            (-0.27, 6.2, 1.0, 0.5),
+            (0.11, 3.1, 0.5, -0.4),
+        ] {
+            let xs: Vec<f64> = (-12..=12).map(|k| k as f64).collect();
+            let mut samples = Samples::default();
+            // Several phases, as pixels of a slanted bar give.
+            for phase in [0.0, 0.25, 0.5, 0.75] {
+                let shifted: Vec<f64> = xs.iter().map(|x| x + phase).collect();
+                let values = brute_force(c, w, psf, theta, &shifted);
+                samples.x.extend(&shifted);
+                samples.value.extend(values);
+            }
+            let fit = fit(&samples, c + 0.8, w * 0.85, 1.0, theta * 0.7, true).unwrap();
+            let (left, right) = (fit.centre - fit.half_width, fit.centre + fit.half_width);
+            assert!((left - (c - w)).abs() < 0.02, "left {left} vs {}", c - w);
+            assert!((right - (c + w)).abs() < 0.02, "right {right} vs {}", c + w);
+        }
+    }
+}
+
+#[cfg(test)]
+mod basis_tests {
+    use super::*;
+
+    #[test]
+    fn the_lambert_basis_is_the_blurred_clamped_lambert_profile() {
+        for theta in [-0.7f64, -0.3, 0.0, 0.25, 0.6] {
+            for (t, s) in [
+                (-1.1, 0.15),
+                (-0.95, 0.1),
+                (0.0, 0.2),
+                (0.9, 0.15),
+                (1.05, 0.3),
+            ] {
+                let (c, w) = (0.0, 1.0);
+                let got = basis(t, c, w, s, theta)[3];
+                let steps = 200_000;
+                let mut expected = 0.0;
+                for k in 0..steps {
+                    let xi = -1.0 + 2.0 * (k as f64 + 0.5) / steps as f64;
+                    let f = (theta.sin() * xi + theta.cos() * (1.0 - xi * xi).sqrt()).max(0.0);
+                    expected += f * normal_pdf((t - xi) / s) / s * 2.0 / steps as f64;
+                }
+                assert!(
+                    (got - expected).abs() < 2e-3,
+                    "θ {theta} t {t} s {s}: {got} vs {expected}"
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,294 @@
+//! Measuring the limb stage against a rendered dataset's truth (`truth.json`,
+//! `truth-limbs.json`): found bars, associations, limb-line offsets, axis errors by kind, and
+//! the honesty of the axes' covariances.
+
+use std::path::Path;
+
+use legcal_dataset::{legs_csv, I4Config};
+use legcal_lens::Camera;
+use legcal_limbs::{measure_photo, PhotoMeasurement, Prior, SearchRange};
+use legcal_model::Side;
+use legcal_synth::i4_scene::{BarTruth, LimbsFile};
+use nalgebra::{Vector2, Vector3};
+use rayon::prelude::*;
+
+/// The figures of one evaluation.
+#[derive(Clone, Debug, Default)]
+pub struct LimbReport {
+    pub photos: usize,
+    /// Bars whose limbs are visible over ≥ 30 % of their length in the truth.
+    pub visible: usize,
+    pub found_visible: usize,
+    /// Found bars whose measured axis is nearer another bar's true axis than its own.
+    pub wrong_associations: usize,
+    /// Signed offsets (px) of the fitted limb lines from the analytic ones at the visible
+    /// parts' points, positive outwards.
+    pub limb_offsets_px: Vec<f64>,
+    /// Errors of the axes, per bar: position across the viewing ray (m), direction within the
+    /// image (rad), depth (m), tilt towards the camera (rad).
+    pub lateral_m: Vec<f64>,
+    pub direction_rad: Vec<f64>,
+    pub depth_m: Vec<f64>,
+    pub tilt_rad: Vec<f64>,
+    /// Mahalanobis distances² of (u, point) errors under the reported covariance (rank 4).
+    pub mahalanobis2: Vec<f64>,
+    /// Each error kind over its reported standard deviation (lateral, direction, depth, tilt).
+    pub z: [Vec<f64>; 4],
+    pub seconds_per_photo: f64,
+}
+
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+impl LimbReport {
+    pub fn summary(&self) -> String {
+        let within3 = self.mahalanobis2.iter().filter(|m| **m <= 13.28).count();
+        format!(
+            "{} photos; found {} of {} visible bars ({:.1} %), {} wrong associations\n\
+             limb offsets: mean {:+.4} px, RMS {:.4} px over {} points\n\
+             axes: lateral RMS {:.4} mm, direction in image RMS {:.4}°, depth RMS {:.3} mm (mean {:+.3}), tilt RMS {:.4}°\n\
+             covariance: {:.1} % of axes within the 99.7 % (3σ) region (χ², 4 dof); mean χ² {:.2} (4 if honest)\n\
+             error / reported σ, RMS: lateral {:.2}, direction {:.2}, depth {:.2}, tilt {:.2}\n\
+             {:.3} s per photo",
+            self.photos,
+            self.found_visible,
+            self.visible,
+            100.0 * self.found_visible as f64 / self.visible.max(1) as f64,
+            self.wrong_associations,
+            mean(&self.limb_offsets_px),
+            rms(&self.limb_offsets_px),
+            self.limb_offsets_px.len(),
+            rms(&self.lateral_m) * 1e3,
+            rms(&self.direction_rad).to_degrees(),
+            rms(&self.depth_m) * 1e3,
+            mean(&self.depth_m) * 1e3,
+            rms(&self.tilt_rad).to_degrees(),
+            100.0 * within3 as f64 / self.mahalanobis2.len().max(1) as f64,
+            mean(&self.mahalanobis2),
+            rms(&self.z[0]),
+            rms(&self.z[1]),
+            rms(&self.z[2]),
+            rms(&self.z[3]),
+            self.seconds_per_photo,
+        )
+    }
+
+    pub fn found_fraction(&self) -> f64 {
+        self.found_visible as f64 / self.visible.max(1) as f64
+    }
+
+    pub fn limb_mean_px(&self) -> f64 {
+        mean(&self.limb_offsets_px)
+    }
+
+    pub fn limb_rms_px(&self) -> f64 {
+        rms(&self.limb_offsets_px)
+    }
+
+    pub fn lateral_rms_m(&self) -> f64 {
+        rms(&self.lateral_m)
+    }
+
+    pub fn direction_rms_rad(&self) -> f64 {
+        rms(&self.direction_rad)
+    }
+
+    pub fn within_3_sigma(&self) -> f64 {
+        self.mahalanobis2.iter().filter(|m| **m <= 13.28).count() as f64
+            / self.mahalanobis2.len().max(1) as f64
+    }
+}
+
+/// Signed distance (px, positive on the side away from the bar) of the fitted limb plane from
+/// the truth limb's visible points.
+fn limb_offsets(
+    camera: &Camera,
+    fitted_normal: &Vector3<f64>,
+    truth: &legcal_synth::i4_scene::LimbTruth,
+) -> Vec<f64> {
+    let start = Vector3::from(truth.start);
+    let end = Vector3::from(truth.end);
+    let f = (camera.fx * camera.fy).sqrt();
+    let mut out = Vec::new();
+    for [a, b] in &truth.visible {
+        for k in 0..=10 {
+            let t = a + (b - a) * k as f64 / 10.0;
+            let p = start + (end - start) * t;
+            let xy = Vector2::new(p.x / p.z, p.y / p.z);
+            let n = fitted_normal;
+            // Distance in normalized coordinates to the fitted line n·(x, y, 1) = 0; the normal
+            // points towards the bar, so a negative value is outside the fitted silhouette:
+            // the true limb lies outside ⇒ the fitted bar is too narrow ⇒ negative offset.
+            let d = n.dot(&Vector3::new(xy.x, xy.y, 1.0)) / (n.x * n.x + n.y * n.y).sqrt();
+            out.push(-d * f);
+        }
+    }
+    out
+}
+
+/// Splits an axis error into its kinds, in the frame of the true axis.
+fn axis_errors(truth: &BarTruth, u: &Vector3<f64>, point: &Vector3<f64>) -> (f64, f64, f64, f64) {
+    let tu = Vector3::from(truth.u);
+    let tp = Vector3::from(truth.point);
+    let e_dep = tp.normalize();
+    let e_lat = tu.cross(&e_dep).normalize();
+    // The measured axis' point nearest the true X0 along the true axis direction.
+    let dp = point - tp;
+    let dp = dp - u * dp.dot(u);
+    let du = u - tu;
+    (
+        dp.dot(&e_lat),
+        du.dot(&e_lat),
+        dp.dot(&e_dep),
+        du.dot(&e_dep),
+    )
+}
+
+/// Runs the limb stage on every photo of a rendered dataset with the given camera (the true
+/// one isolates this stage) and compares with the truth.
+pub fn evaluate(
+    dataset: &Path,
+    camera: &Camera,
+    range: &SearchRange,
+) -> Result<LimbReport, String> {
+    let config = I4Config::load(&dataset.join("i4.toml")).map_err(|e| e.to_string())?;
+    let limbs: LimbsFile = serde_json::from_str(
+        &std::fs::read_to_string(dataset.join("truth-limbs.json")).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    let rows = legs_csv::load(&dataset.join("legs.csv")).map_err(|e| e.to_string())?;
+    let prior = Prior {
+        params: config.prior,
+        legs: config.legs.geometry(),
+        cam_from_base: config
+            .camera_prior
+            .and_then(|c| c.cam_from_base())
+            .ok_or("i4.toml has no usable [camera_prior]")?,
+    };
+    let started = std::time::Instant::now();
+    let results: Vec<(String, Result<PhotoMeasurement, String>)> = rows
+        .par_iter()
+        .map(|row| {
+            let measured = image::open(dataset.join(&row.image))
+                .map_err(|e| e.to_string())
+                .and_then(|img| {
+                    let grey = img.to_luma8();
+                    let pixels: Vec<f32> = grey.as_raw().iter().map(|&v| v as f32).collect();
+                    let measured = measure_photo(&pixels, camera, &prior, &row.q, range)?;
+                    if let Ok(dir) = std::env::var("LEGCAL_OVERLAYS") {
+                        let name = row.image.replace('/', "_");
+                        let overlay = legcal_limbs::overlay::draw(
+                            grey.as_raw(),
+                            grey.width(),
+                            grey.height(),
+                            &measured,
+                        );
+                        overlay
+                            .save(Path::new(&dir).join(name))
+                            .map_err(|e| format!("overlay: {e}"))?;
+                    }
+                    Ok(measured)
+                });
+            (row.image.clone(), measured)
+        })
+        .collect();
+    let elapsed = started.elapsed().as_secs_f64();
+    let mut report = LimbReport {
+        photos: rows.len(),
+        seconds_per_photo: elapsed * rayon::current_num_threads() as f64 / rows.len().max(1) as f64,
+        ..LimbReport::default()
+    };
+    for (image, measured) in &results {
+        let measured = measured.as_ref().map_err(|e| format!("{image}: {e}"))?;
+        let truth_photo = limbs
+            .photos
+            .iter()
+            .find(|p| &p.image == image)
+            .ok_or(format!("{image}: not in truth-limbs.json"))?;
+        for bar_truth in &truth_photo.bars {
+            let side = Side::from_sign(bar_truth.side as i64).ok_or("bad side in truth")?;
+            let visible = bar_truth.visible_fraction >= 0.3;
+            let found = measured
+                .bars
+                .iter()
+                .find(|b| b.leg + 1 == bar_truth.leg && b.side == side);
+            if visible {
+                report.visible += 1;
+                if found.is_some() {
+                    report.found_visible += 1;
+                }
+            }
+            let Some(bar) = found else { continue };
+            // Association: the measured axis must be nearer its own true axis than any other,
+            // compared where the image pins them down (the direction of X0 from the centre;
+            // the depth is the weak direction).
+            let ray = |p: &Vector3<f64>| p / p.z;
+            let own = (ray(&bar.point) - ray(&Vector3::from(bar_truth.point))).norm();
+            let nearest_other = truth_photo
+                .bars
+                .iter()
+                .filter(|o| !(o.leg == bar_truth.leg && o.side == bar_truth.side))
+                .map(|o| (ray(&bar.point) - ray(&Vector3::from(o.point))).norm())
+                .fold(f64::INFINITY, f64::min);
+            if nearest_other < own {
+                report.wrong_associations += 1;
+                continue;
+            }
+            // The fitted limbs in the truth's order: match by normal.
+            for limb_truth in &bar_truth.limbs {
+                let tn = Vector3::from(limb_truth.normal);
+                let fitted = bar
+                    .limbs
+                    .iter()
+                    .max_by(|a, b| a.normal.dot(&tn).total_cmp(&b.normal.dot(&tn)));
+                if let Some(fitted) = fitted {
+                    let offsets = limb_offsets(camera, &fitted.normal, limb_truth);
+                    if std::env::var("LEGCAL_DEBUG").is_ok() {
+                        eprintln!(
+                            "{image} leg {} side {:+} limb: mean offset {:+.3} px ({} pts), fitted rms {:.3} px, visible {:.2}",
+                            bar_truth.leg,
+                            bar_truth.side,
+                            mean(&offsets),
+                            offsets.len(),
+                            fitted.rms_px,
+                            bar_truth.visible_fraction
+                        );
+                    }
+                    report.limb_offsets_px.extend(offsets);
+                }
+            }
+            let (lateral, direction, depth, tilt) = axis_errors(bar_truth, &bar.u, &bar.point);
+            report.lateral_m.push(lateral);
+            report.direction_rad.push(direction);
+            report.depth_m.push(depth);
+            report.tilt_rad.push(tilt);
+            // χ² of the four error kinds under the reported covariance projected on them.
+            let tu = Vector3::from(bar_truth.u);
+            let e_dep = Vector3::from(bar_truth.point).normalize();
+            let e_lat = tu.cross(&e_dep).normalize();
+            let mut j = nalgebra::Matrix4x6::zeros();
+            for k in 0..3 {
+                j[(0, 3 + k)] = e_lat[k];
+                j[(1, k)] = e_lat[k];
+                j[(2, 3 + k)] = e_dep[k];
+                j[(3, k)] = e_dep[k];
+            }
+            let cov4 = j * bar.covariance * j.transpose();
+            let e = nalgebra::Vector4::new(lateral, direction, depth, tilt);
+            let m2 = cov4
+                .try_inverse()
+                .map(|inv| (e.transpose() * inv * e)[(0, 0)])
+                .unwrap_or(f64::INFINITY);
+            report.mahalanobis2.push(m2);
+            for k in 0..4 {
+                report.z[k].push(e[k] / cov4[(k, k)].max(0.0).sqrt());
+            }
+        }
+    }
+    Ok(report)
+}

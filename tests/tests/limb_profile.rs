@@ -1,0 +1,97 @@
+//! The limb points of the profile fit on rendered shaded bars, against the analytic limbs:
+//! the edge model, alone (true station placement, no search).
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
+
+use legcal_lens::Camera;
+use legcal_limbs::fine::{limb_pair, Photo};
+use legcal_limbs::predict::stations;
+use legcal_synth::scene::{render, Imaging, Lighting, Object, RayGrid, Scene, Shape, Surface};
+use nalgebra::{Point3, Vector3};
+
+fn offsets(to_light: Vector3<f64>, floor: f64, blur: f64) -> (f64, f64, f64) {
+    let camera = Camera::new(640, 480, 780.0, 780.0, 319.5, 239.5, &[0.0; 5]).unwrap();
+    let rays = RayGrid::new(&camera);
+    let (top, bottom) = (Point3::new(-0.12, -0.2, 1.1), Point3::new(0.1, 0.18, 1.5));
+    let r = 0.008;
+    let scene = Scene {
+        objects: vec![
+            Object {
+                shape: Shape::Cylinder {
+                    a: top,
+                    b: bottom,
+                    radius: r,
+                },
+                surface: Surface::Matte(0.78),
+                tag: 1,
+            },
+            Object {
+                shape: Shape::Plane {
+                    cam_from_plane: nalgebra::Isometry3::translation(0.0, 0.0, 2.5),
+                    half: None,
+                },
+                surface: Surface::Matte(floor),
+                tag: 2,
+            },
+        ],
+        lighting: Lighting {
+            to_light: to_light.normalize(),
+            ambient: 0.25,
+            exposure: 235.0,
+            sky: 15.0,
+        },
+    };
+    let imaging = Imaging {
+        edge_samples: 8,
+        blur_sigma_px: blur,
+        electrons_per_level: 0.0,
+        read_noise: 0.0,
+    };
+    let pixels: Vec<f32> = render(&scene, &rays, &imaging, 1)
+        .iter()
+        .map(|&v| v as f32)
+        .collect();
+    let photo = Photo {
+        pixels: &pixels,
+        width: 640,
+        height: 480,
+    };
+    let u = (bottom - top).normalize();
+    let truth = stations(&camera, &top, &u, (bottom - top).norm(), r);
+    let (mut first, mut second, mut count) = (0.0, 0.0, 0.0);
+    for s in &truth {
+        let Ok(pair) = limb_pair(&photo, s, None) else {
+            continue;
+        };
+        if count < 3.0 {
+            eprintln!(
+                "station hw {:.3}: sigma {:.3} theta {:.3} rms {:.3}, limbs {:+.3} {:+.3}",
+                s.half_width,
+                pair.sigma,
+                pair.theta,
+                pair.rms,
+                -(pair.points[0] - (s.centre - s.normal * s.half_width)).dot(&s.normal),
+                (pair.points[1] - (s.centre + s.normal * s.half_width)).dot(&s.normal)
+            );
+        }
+        // Signed outward offsets from the true limb points c ∓ w n.
+        first += -(pair.points[0] - (s.centre - s.normal * s.half_width)).dot(&s.normal);
+        second += (pair.points[1] - (s.centre + s.normal * s.half_width)).dot(&s.normal);
+        count += 1.0;
+    }
+    (first / count, second / count, count / truth.len() as f64)
+}
+
+#[test]
+fn limb_points_of_a_shaded_bar_sit_on_its_limbs() {
+    for (light, floor, blur) in [
+        (Vector3::new(0.0, 0.0, -1.0), 0.25, 0.7),
+        (Vector3::new(0.4, -0.3, -1.0), 0.25, 0.7),
+        (Vector3::new(-0.5, 0.2, -1.0), 0.85, 1.0),
+    ] {
+        let (a, b, used) = offsets(light, floor, blur);
+        eprintln!("light {light:?} floor {floor} blur {blur}: offsets {a:+.4} {b:+.4} px, {:.0} % stations", used * 100.0);
+        assert!(used > 0.8);
+        assert!(a.abs() < 0.05 && b.abs() < 0.05, "limb offsets {a} {b}");
+    }
+}

@@ -1,0 +1,54 @@
+//! The limb stage on fresh renders against their truth: bars found, associations, limb-line
+//! offsets, axis errors by kind. Other seeds and placements than the sample's.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
+
+use legcal_limbs::SearchRange;
+use legcal_synth::simulate::{simulate, Preset};
+use legcal_tests::limbs_eval::evaluate;
+use nalgebra::Point3;
+
+#[test]
+fn bars_limbs_and_axes_of_fresh_renders_match_the_truth() {
+    for (seed, camera_position) in [
+        (21, Point3::new(0.0, 0.5, 0.9)),
+        (22, Point3::new(0.05, 0.45, 0.95)),
+    ] {
+        let mut preset = Preset::paper_like();
+        preset.scenario.lock_photos = 2;
+        preset.scenario.free_photos = 2;
+        preset.board_photos = 5;
+        preset.scenario.camera_position_in_base = camera_position;
+        let root = tempfile::tempdir().unwrap();
+        let out = root.path().join("set");
+        simulate(&preset, seed, &out, false, &|_, _| {}).unwrap();
+        let report = evaluate(&out, &preset.camera, &SearchRange::default()).unwrap();
+        eprintln!("seed {seed}:\n{}", report.summary());
+        assert!(
+            report.found_fraction() >= 0.98,
+            "found {:.3} of the visible bars",
+            report.found_fraction()
+        );
+        assert_eq!(report.wrong_associations, 0);
+        assert!(
+            report.limb_mean_px().abs() <= 0.05,
+            "limb offset mean {} px",
+            report.limb_mean_px()
+        );
+        assert!(
+            report.limb_rms_px() <= 0.1,
+            "limb offset RMS {} px",
+            report.limb_rms_px()
+        );
+        assert!(
+            report.lateral_rms_m() <= 0.05e-3,
+            "lateral RMS {} m",
+            report.lateral_rms_m()
+        );
+        assert!(
+            report.direction_rms_rad() <= 0.02f64.to_radians(),
+            "direction RMS {}°",
+            report.direction_rms_rad().to_degrees()
+        );
+    }
+}
