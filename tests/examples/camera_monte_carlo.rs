@@ -10,7 +10,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // benchmark code: a failure should stop it loudly
 
 use legcal_camera::{run, BoardSpec, CalibrationOptions};
-use legcal_lens::{compare_models, Camera};
+use legcal_lens::compare_models;
 use legcal_synth::board::{board_poses, render, Board, RayMap, Sensor};
 
 fn main() {
@@ -18,16 +18,7 @@ fn main() {
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(8);
-    let camera = Camera::new(
-        1024,
-        768,
-        780.0,
-        782.0,
-        515.3,
-        380.2,
-        &[-0.30, 0.10, 0.0005, -0.0003, -0.015],
-    )
-    .unwrap();
+    let camera = legcal_tests::lens_camera();
     let board = Board {
         cols: 9,
         rows: 6,

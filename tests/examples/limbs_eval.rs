@@ -7,8 +7,7 @@
 
 use std::path::PathBuf;
 
-use legcal_dataset::{CameraFile, TruthFile};
-use legcal_lens::Camera;
+use legcal_dataset::CameraFile;
 use legcal_limbs::SearchRange;
 
 fn main() {
@@ -22,27 +21,7 @@ fn main() {
             .unwrap()
             .camera()
             .unwrap(),
-        None => {
-            let truth = TruthFile::load(&dataset.join("truth.json")).unwrap();
-            let c = truth.camera.expect("truth.json has the camera");
-            let get = |k: &str| c[k].as_f64().unwrap();
-            let dist: Vec<f64> = c["dist"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_f64().unwrap())
-                .collect();
-            Camera::new(
-                get("width") as u32,
-                get("height") as u32,
-                get("fx"),
-                get("fy"),
-                get("cx"),
-                get("cy"),
-                &dist,
-            )
-            .unwrap()
-        }
+        None => legcal_tests::truth_camera(&dataset).unwrap(),
     };
     let report =
         legcal_tests::limbs_eval::evaluate(&dataset, &camera, &SearchRange::default()).unwrap();

@@ -1,22 +1,12 @@
 //! Writes one synthetic checkerboard photo to look at: `cargo run -p legcal-tests --example render_board -- OUT.png`
 
 #![allow(clippy::expect_used)] // a throwaway viewer: a failure should stop it loudly
-use legcal_lens::Camera;
 use legcal_synth::board::{board_poses, render, Board, RayMap, Sensor};
 fn main() {
     let out = std::env::args()
         .nth(1)
         .unwrap_or_else(|| "board.png".to_string());
-    let camera = Camera::new(
-        1024,
-        768,
-        780.0,
-        782.0,
-        515.3,
-        380.2,
-        &[-0.30, 0.10, 0.0005, -0.0003, -0.015],
-    )
-    .expect("valid camera");
+    let camera = legcal_tests::lens_camera();
     let board = Board {
         cols: 9,
         rows: 6,

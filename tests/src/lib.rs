@@ -56,3 +56,45 @@ impl ErrorStats {
     }
 }
 pub mod limbs_eval;
+
+/// The camera of the synthetic camera tests: 1024×768, a 3.6 mm lens (fx 780, fy 782 px),
+/// barrel distortion k1 = −0.30.
+pub fn lens_camera() -> legcal_lens::Camera {
+    legcal_lens::Camera::new(
+        1024,
+        768,
+        780.0,
+        782.0,
+        515.3,
+        380.2,
+        &[-0.30, 0.10, 0.0005, -0.0003, -0.015],
+    )
+    .unwrap_or_else(|_| unreachable!("the fixture's intrinsics are valid"))
+}
+
+/// The true camera of a rendered dataset (`truth.json`'s `camera`).
+pub fn truth_camera(dataset: &std::path::Path) -> Result<legcal_lens::Camera, String> {
+    let truth =
+        legcal_dataset::TruthFile::load(&dataset.join("truth.json")).map_err(|e| e.to_string())?;
+    let c = truth.camera.ok_or("truth.json has no camera")?;
+    let number = |k: &str| {
+        c[k].as_f64()
+            .ok_or(format!("truth.json camera.{k} is not a number"))
+    };
+    let dist: Vec<f64> = c["dist"]
+        .as_array()
+        .ok_or("truth.json camera.dist is not a list")?
+        .iter()
+        .filter_map(|v| v.as_f64())
+        .collect();
+    legcal_lens::Camera::new(
+        number("width")? as u32,
+        number("height")? as u32,
+        number("fx")?,
+        number("fy")?,
+        number("cx")?,
+        number("cy")?,
+        &dist,
+    )
+    .map_err(|e| e.to_string())
+}

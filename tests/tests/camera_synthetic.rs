@@ -15,16 +15,7 @@ const VIEWS: usize = 30;
 
 /// The I4 camera: 1024×768, a ~3.6 mm lens with visible barrel distortion.
 fn truth() -> Camera {
-    Camera::new(
-        1024,
-        768,
-        780.0,
-        782.0,
-        515.3,
-        380.2,
-        &[-0.30, 0.10, 0.0005, -0.0003, -0.015],
-    )
-    .unwrap()
+    legcal_tests::lens_camera()
 }
 
 #[test]

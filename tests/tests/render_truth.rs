@@ -23,19 +23,7 @@ fn cameras() -> Vec<(&'static str, Camera)> {
             "pinhole",
             Camera::new(640, 480, 780.0, 780.0, 319.5, 239.5, &[0.0; 5]).unwrap(),
         ),
-        (
-            "3.6 mm lens",
-            Camera::new(
-                1024,
-                768,
-                780.0,
-                782.0,
-                515.3,
-                380.2,
-                &[-0.30, 0.10, 0.0005, -0.0003, -0.015],
-            )
-            .unwrap(),
-        ),
+        ("3.6 mm lens", legcal_tests::lens_camera()),
     ]
 }
 

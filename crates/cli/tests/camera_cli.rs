@@ -2,23 +2,17 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
 
+mod common;
+
+use std::process::Output;
+
+use common::{legcal, stderr};
+
 use std::path::Path;
-use std::process::{Command, Output};
 
 use legcal_dataset::CameraFile;
 
 const DATA: &str = "/usr/share/doc/opencv-doc/examples/data";
-
-fn legcal(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_legcal"))
-        .args(args)
-        .output()
-        .expect("the legcal binary runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
 
 /// A folder with the first `n` real photos.
 fn photos(dir: &Path, n: usize) {

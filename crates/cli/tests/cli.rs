@@ -2,21 +2,15 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test and benchmark code: a failure should stop it loudly
 
+mod common;
+
+use std::process::Output;
+
+use common::{legcal, text};
+
 use std::path::Path;
-use std::process::{Command, Output};
 
 use legcal_dataset::{ParamsFile, TruthFile};
-
-fn legcal(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_legcal"))
-        .args(args)
-        .output()
-        .expect("the legcal binary runs")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
 
 fn synth(dir: &Path, noise: &str) {
     let out = legcal(&[

@@ -3,18 +3,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
 
-use std::process::{Command, Output};
+mod common;
 
-fn legcal(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_legcal"))
-        .args(args)
-        .output()
-        .expect("the legcal binary runs")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
+use common::{legcal, text};
 
 #[test]
 fn bad_photos_are_named_and_the_rest_measured() {

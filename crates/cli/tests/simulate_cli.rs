@@ -2,18 +2,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
 
-use std::process::{Command, Output};
+mod common;
 
-fn legcal(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_legcal"))
-        .args(args)
-        .output()
-        .expect("the legcal binary runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
+use common::{legcal, stderr};
 
 #[test]
 fn a_small_set_is_written_and_an_occupied_folder_refused() {

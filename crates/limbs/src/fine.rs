@@ -209,9 +209,35 @@ pub fn fit_limb_line(camera: &Camera, points: &[(Vector2<f64>, f64)]) -> Option<
     if count < 8 {
         return None;
     }
+    // Neighbouring stations' errors are alike (the background's texture and the bar's shading
+    // vary slowly along it): the variance of a mean of correlated residuals is that of
+    // independent ones times 1 + 2 Σ ρ_k (ρ_k the lag-k autocorrelation in station order,
+    // summed while positive, up to lag 12).
+    let used_residuals: Vec<f64> = rays
+        .iter()
+        .zip(&used)
+        .filter(|(_, k)| **k)
+        .map(|((r, std, _), _)| normal.dot(r) / scale * f / std)
+        .collect();
+    let lag0: f64 = used_residuals.iter().map(|r| r * r).sum();
+    let mut correlation_factor = 1.0;
+    if lag0 > 0.0 {
+        for lag in 1..=12.min(used_residuals.len() / 4) {
+            let rho = used_residuals
+                .iter()
+                .zip(&used_residuals[lag..])
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
+                / lag0;
+            if rho <= 0.0 {
+                break;
+            }
+            correlation_factor += 2.0 * rho;
+        }
+    }
     // The residual in normalized units is n·r / scale: the information about n is
     // Σ w r rᵀ / scale², restricted to the plane ⊥ n; scaled by the reduced χ².
-    let reduced = (chi2 / (count as f64 - 2.0).max(1.0)).max(1e-12);
+    let reduced = (chi2 / (count as f64 - 2.0).max(1.0)).max(1e-12) * correlation_factor;
     let projector = Matrix3::identity() - normal * normal.transpose();
     let info = projector * (m / (scale * scale)) * projector;
     let eigen = info.symmetric_eigen();

@@ -1,6 +1,6 @@
 //! An overlay a person can check by eye: the photo in grey, the predicted limbs in blue, where
 //! the search placed them in yellow, and the fitted edge points in green (first limb) and
-//! magenta (second), each bar labelled by a short tick of its leg's colour at its middle.
+//! magenta (second).
 
 use image::{Rgb, RgbImage};
 use nalgebra::Vector2;
@@ -20,33 +20,17 @@ pub fn draw(grey: &[u8], width: u32, height: u32, measured: &PhotoMeasurement) -
         let v = grey[(y * width + x) as usize] / 2 + 40;
         Rgb([v, v, v])
     });
-    for bar in &measured.predicted {
-        for s in &bar.stations {
-            put(
-                &mut image,
-                s.centre - s.normal * s.half_width,
-                [60, 120, 255],
-            );
-            put(
-                &mut image,
-                s.centre + s.normal * s.half_width,
-                [60, 120, 255],
-            );
+    let mut limbs_of = |stations: &[crate::Station], colour: [u8; 3]| {
+        for s in stations {
+            put(&mut image, s.centre - s.normal * s.half_width, colour);
+            put(&mut image, s.centre + s.normal * s.half_width, colour);
         }
+    };
+    for bar in &measured.predicted {
+        limbs_of(&bar.stations, [60, 120, 255]);
     }
     for stations in &measured.located {
-        for s in stations {
-            put(
-                &mut image,
-                s.centre - s.normal * s.half_width,
-                [255, 220, 0],
-            );
-            put(
-                &mut image,
-                s.centre + s.normal * s.half_width,
-                [255, 220, 0],
-            );
-        }
+        limbs_of(stations, [255, 220, 0]);
     }
     for bar in &measured.bars {
         for (k, limb) in bar.limbs.iter().enumerate() {
