@@ -236,6 +236,12 @@ pub fn evaluate(
                 .map(|o| (ray(&bar.point) - ray(&Vector3::from(o.point))).norm())
                 .fold(f64::INFINITY, f64::min);
             if nearest_other < own {
+                if std::env::var("LEGCAL_DEBUG").is_ok() {
+                    eprintln!(
+                        "{image}: leg {} side {:+} nearer another bar",
+                        bar_truth.leg, bar_truth.side
+                    );
+                }
                 report.wrong_associations += 1;
                 continue;
             }
