@@ -269,6 +269,15 @@ pub fn evaluate(
                 }
             }
             let (lateral, direction, depth, tilt) = axis_errors(bar_truth, &bar.u, &bar.point);
+            if std::env::var("LEGCAL_DEBUG").is_ok() && lateral.abs() > 0.1e-3 {
+                eprintln!(
+                    "{image}: leg {} side {:+} lateral error {:.3} mm, visible {:.2}",
+                    bar_truth.leg,
+                    bar_truth.side,
+                    lateral * 1e3,
+                    bar_truth.visible_fraction
+                );
+            }
             report.lateral_m.push(lateral);
             report.direction_rad.push(direction);
             report.depth_m.push(depth);

@@ -52,3 +52,26 @@ fn bars_limbs_and_axes_of_fresh_renders_match_the_truth() {
         );
     }
 }
+
+#[test]
+fn bars_are_found_and_named_with_the_camera_prior_50_mm_and_5_degrees_off() {
+    // Only finding and association are asserted here: with this prior the lateral RMS of the
+    // 40-photo set of seed 5 is 0.072 mm, over the 0.05 mm criterion (one bar near the
+    // plate's edge), which is open in the limb-stage issue.
+    let mut preset = Preset::paper_like();
+    preset.scenario.lock_photos = 2;
+    preset.scenario.free_photos = 4;
+    preset.board_photos = 5;
+    preset.camera_prior_error = (0.05, 5.0);
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("set");
+    simulate(&preset, 5, &out, false, &|_, _| {}).unwrap();
+    let report = evaluate(&out, &preset.camera, &SearchRange::default()).unwrap();
+    eprintln!("{}", report.summary());
+    assert!(
+        report.found_fraction() >= 0.98,
+        "found {:.3} of the visible bars",
+        report.found_fraction()
+    );
+    assert_eq!(report.wrong_associations, 0);
+}

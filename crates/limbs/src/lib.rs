@@ -23,6 +23,11 @@ pub use crate::search::SearchRange;
 
 /// Fewest fitted stations for a bar to count as found.
 pub const MIN_STATIONS: usize = 12;
+/// Farthest a measured axis may pass from the prior's prediction at the bar's middle, m (the
+/// paper's a priori values are up to 83 mm off; depth errors of a bar are ~10 mm).
+pub const PRIOR_DISTANCE_M: f64 = 0.2;
+/// Largest angle between a measured axis and the prior's, degrees.
+pub const PRIOR_ANGLE_DEG: f64 = 12.0;
 
 /// One bar as measured.
 #[derive(Clone, Debug)]
@@ -268,6 +273,31 @@ pub fn measure_photo(
                 + limbs[1].rms_px.powi(2) * limbs[1].points_used as f64)
                 / n_points as f64)
                 .sqrt();
+            // A gross check against the prior: the measured axis must pass within
+            // `PRIOR_DISTANCE_M` of the predicted one at the bar's middle and point within
+            // `PRIOR_ANGLE_DEG` of it; else the search took something else for the bar (a cable
+            // on the floor has a bar's width in the photo but not its depth).
+            let prediction = &predicted[b];
+            let middle = prediction.top_in_cam + prediction.u_in_cam * (prior.params.l / 2.0);
+            let offset = middle.coords - axis.point;
+            let distance = (offset - axis.u * offset.dot(&axis.u)).norm();
+            let angle = axis
+                .u
+                .dot(&prediction.u_in_cam)
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees();
+            if distance > PRIOR_DISTANCE_M || angle > PRIOR_ANGLE_DEG {
+                out.missing.push((
+                    leg,
+                    side,
+                    format!(
+                        "left out: the measured axis is {:.0} mm and {angle:.1}° from the prior's; something else was taken for the bar",
+                        distance * 1e3
+                    ),
+                ));
+                continue;
+            }
             out.bars.push(BarMeasurement {
                 leg,
                 side,
