@@ -179,7 +179,8 @@ pub fn evaluate(
                 .and_then(|img| {
                     let grey = img.to_luma8();
                     let pixels: Vec<f32> = grey.as_raw().iter().map(|&v| v as f32).collect();
-                    let measured = measure_photo(&pixels, camera, &prior, &row.q, range)?;
+                    let measured = measure_photo(&pixels, camera, &prior, &row.q, range)
+                        .map_err(|e| e.to_string())?;
                     if let Ok(dir) = std::env::var("LEGCAL_OVERLAYS") {
                         let name = row.image.replace('/', "_");
                         let overlay = legcal_limbs::overlay::draw(

@@ -8,6 +8,13 @@ use legcal_synth::simulate::{simulate, Preset};
 use legcal_tests::limbs_eval::evaluate;
 use nalgebra::Point3;
 
+/// The limb-stage issue's criteria.
+const FOUND_FRACTION_MIN: f64 = 0.98;
+const LIMB_MEAN_MAX_PX: f64 = 0.05;
+const LIMB_RMS_MAX_PX: f64 = 0.1;
+const LATERAL_RMS_MAX_M: f64 = 0.05e-3;
+const DIRECTION_RMS_MAX_DEG: f64 = 0.02;
+
 #[test]
 fn bars_limbs_and_axes_of_fresh_renders_match_the_truth() {
     for (seed, camera_position) in [
@@ -25,28 +32,28 @@ fn bars_limbs_and_axes_of_fresh_renders_match_the_truth() {
         let report = evaluate(&out, &preset.camera, &SearchRange::default()).unwrap();
         eprintln!("seed {seed}:\n{}", report.summary());
         assert!(
-            report.found_fraction() >= 0.98,
+            report.found_fraction() >= FOUND_FRACTION_MIN,
             "found {:.3} of the visible bars",
             report.found_fraction()
         );
         assert_eq!(report.wrong_associations, 0);
         assert!(
-            report.limb_mean_px().abs() <= 0.05,
+            report.limb_mean_px().abs() <= LIMB_MEAN_MAX_PX,
             "limb offset mean {} px",
             report.limb_mean_px()
         );
         assert!(
-            report.limb_rms_px() <= 0.1,
+            report.limb_rms_px() <= LIMB_RMS_MAX_PX,
             "limb offset RMS {} px",
             report.limb_rms_px()
         );
         assert!(
-            report.lateral_rms_m() <= 0.05e-3,
+            report.lateral_rms_m() <= LATERAL_RMS_MAX_M,
             "lateral RMS {} m",
             report.lateral_rms_m()
         );
         assert!(
-            report.direction_rms_rad() <= 0.02f64.to_radians(),
+            report.direction_rms_rad() <= DIRECTION_RMS_MAX_DEG.to_radians(),
             "direction RMS {}°",
             report.direction_rms_rad().to_degrees()
         );
@@ -69,7 +76,7 @@ fn bars_are_found_and_named_with_the_camera_prior_50_mm_and_5_degrees_off() {
     let report = evaluate(&out, &preset.camera, &SearchRange::default()).unwrap();
     eprintln!("{}", report.summary());
     assert!(
-        report.found_fraction() >= 0.98,
+        report.found_fraction() >= FOUND_FRACTION_MIN,
         "found {:.3} of the visible bars",
         report.found_fraction()
     );

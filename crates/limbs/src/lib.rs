@@ -21,6 +21,22 @@ use crate::fine::{fit_limb_line, limb_pair, LimbLine, Photo};
 pub use crate::predict::{BarPrediction, Prior, Station};
 pub use crate::search::SearchRange;
 
+/// Why a photo cannot be measured at all (a bar that is not found is reported in
+/// [`PhotoMeasurement::missing`], not as an error).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum LimbsError {
+    #[error(
+        "the photo has {pixels} pixels, the camera {width}×{height}; was it taken by this camera?"
+    )]
+    PhotoSize {
+        pixels: usize,
+        width: u32,
+        height: u32,
+    },
+    #[error("the prior kinematics cannot place the plate for these encoders: {0}")]
+    PriorUnreachable(String),
+}
+
 /// Fewest fitted stations for a bar to count as found.
 pub const MIN_STATIONS: usize = 12;
 /// Farthest a measured axis may pass from the prior's prediction at the bar's middle, m (the
@@ -118,15 +134,14 @@ pub fn measure_photo(
     prior: &Prior,
     q: &Joints,
     range: &SearchRange,
-) -> Result<PhotoMeasurement, String> {
+) -> Result<PhotoMeasurement, LimbsError> {
     let (w, h) = (camera.width as usize, camera.height as usize);
     if pixels.len() != w * h {
-        return Err(format!(
-            "the photo is {} pixels, the camera {}×{}; was it taken by this camera?",
-            pixels.len(),
-            w,
-            h
-        ));
+        return Err(LimbsError::PhotoSize {
+            pixels: pixels.len(),
+            width: camera.width,
+            height: camera.height,
+        });
     }
     let predicted = predict::predict(camera, prior, q)?;
     let gradient = search::Gradient::new(pixels, w, h, 1.0);

@@ -5,6 +5,8 @@ use legcal_lens::Camera;
 use legcal_model::{bar_axis, direct, Joints, LegGeometry, Params, Side};
 use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 
+use crate::LimbsError;
+
 /// One place across a bar: its centre in the photo, the unit normal of the bar there (from the
 /// first limb to the second), and the half-width (px).
 #[derive(Clone, Copy, Debug)]
@@ -123,10 +125,12 @@ pub fn stations(
 }
 
 /// The predicted bars of one photo, or why there are none (the prior pose is unreachable).
-pub fn predict(camera: &Camera, prior: &Prior, q: &Joints) -> Result<Vec<BarPrediction>, String> {
-    let pose = direct(&prior.params, q).map_err(|e| {
-        format!("the prior kinematics cannot place the plate for these encoders: {e}")
-    })?;
+pub fn predict(
+    camera: &Camera,
+    prior: &Prior,
+    q: &Joints,
+) -> Result<Vec<BarPrediction>, LimbsError> {
+    let pose = direct(&prior.params, q).map_err(|e| LimbsError::PriorUnreachable(e.to_string()))?;
     let mut bars = Vec::with_capacity(8);
     for leg in 0..4 {
         for side in Side::BOTH {
