@@ -11,6 +11,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
 
 use legcal_lens::Camera;
+use legcal_model::limb_plane_normals;
 use legcal_synth::board::Board;
 use legcal_synth::scene::{render_linear, Lighting, Object, RayGrid, Scene, Shape, Surface};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
@@ -87,17 +88,10 @@ fn rendered_limb_edges_sit_on_the_analytic_limb_lines() {
             let w = camera.width as usize;
             // The analytic limbs: tangent planes through the optical centre.
             let u = (bottom - top).normalize();
-            let x0 = top - u * top.coords.dot(&u);
-            let h = x0.coords.norm();
-            let e = x0.coords / h;
-            let t = u.cross(&e);
-            let (cos, sin) = (radius / h, (1.0 - (radius / h).powi(2)).sqrt());
-            let limbs: Vec<(Point3<f64>, Point3<f64>)> = [-1.0, 1.0]
+            let limbs: Vec<(Point3<f64>, Point3<f64>)> = limb_plane_normals(&top, &u, radius)
+                .unwrap()
                 .iter()
-                .map(|sign| {
-                    let n = e * cos + t * (sign * sin);
-                    (top - n * radius, bottom - n * radius)
-                })
+                .map(|n| (top - n * radius, bottom - n * radius))
                 .collect();
             let v_top = camera.project(&top).unwrap().y;
             let v_bottom = camera.project(&bottom).unwrap().y;

@@ -2,7 +2,7 @@
 //! encoders, and the calibrated camera.
 
 use legcal_lens::Camera;
-use legcal_model::{bar_axis, direct, Joints, LegGeometry, Params, Side};
+use legcal_model::{bar_axis, direct, limb_plane_normals, Joints, LegGeometry, Params, Side};
 use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 
 use crate::LimbsError;
@@ -44,20 +44,13 @@ pub const STATION_SPACING_PX: f64 = 5.0;
 pub const END_EXCLUSION_RADII: f64 = 3.0;
 
 /// Limb points of a cylinder at axis point `x` (camera frame): the two tangent points seen
-/// from the optical centre, in the plane through `x` normal to `u`.
+/// from the optical centre, in the plane through `x` normal to `u`. Left out within 1 % of
+/// the cylinder's surface, where the limbs are ill-defined.
 fn limb_points(x: &Point3<f64>, u: &Vector3<f64>, r: f64) -> Option<[Point3<f64>; 2]> {
-    let x0 = x - u * x.coords.dot(u);
-    let h = x0.coords.norm();
-    if h <= r * 1.01 {
+    if (x.coords - u * x.coords.dot(u)).norm() <= r * 1.01 {
         return None;
     }
-    let e = x0.coords / h;
-    let t = u.cross(&e);
-    let (cos, sin) = (r / h, (1.0 - (r / h).powi(2)).sqrt());
-    Some([-1.0, 1.0].map(|sign| {
-        let n = e * cos + t * (sign * sin);
-        x - n * r
-    }))
+    Some(limb_plane_normals(x, u, r)?.map(|n| x - n * r))
 }
 
 /// Stations along the bar, inside the image with a margin, the joint ends left out.

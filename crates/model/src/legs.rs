@@ -115,6 +115,28 @@ pub fn invariant_residuals(params: &Params, q: &Joints, pose: &Pose) -> Vec<f64>
     r
 }
 
+/// The two limbs of a cylinder seen from the optical centre (camera frame): the unit normals
+/// of the planes through the centre tangent to the cylinder of radius `r` about the line through
+/// `point_on_axis` along unit `u`, oriented towards the axis. With `X0` the axis point nearest
+/// the centre (`h = |X0|`, `e = X0/h`, `t = u × e`): `n∓ = (r/h) e ∓ √(1 − r²/h²) t`, so that
+/// `n·X0 = r`; the limbs are the lines `X0 − r n + s u`. `None` when the centre is on or inside
+/// the cylinder (`h ≤ r`).
+pub fn limb_plane_normals(
+    point_on_axis: &Point3<f64>,
+    u: &Vector3<f64>,
+    r: f64,
+) -> Option<[Vector3<f64>; 2]> {
+    let x0 = point_on_axis.coords - u * point_on_axis.coords.dot(u);
+    let h = x0.norm();
+    if h <= r {
+        return None;
+    }
+    let e = x0 / h;
+    let t = u.cross(&e);
+    let (cos, sin) = (r / h, (1.0 - (r / h).powi(2)).sqrt());
+    Some([-1.0, 1.0].map(|sign| e * cos + t * (sign * sin)))
+}
+
 /// Upper sphere centre of a bar, `A_j + side·w_j e_j` (base frame).
 pub fn upper_sphere_centre(
     params: &Params,

@@ -7,7 +7,7 @@
 
 use legcal_lens::Camera;
 use legcal_model::kinematics::{joints_a, joints_b};
-use legcal_model::{bar_axis, Joints, LegGeometry, Params, Pose, Side};
+use legcal_model::{bar_axis, limb_plane_normals, Joints, LegGeometry, Params, Pose, Side};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -367,7 +367,7 @@ pub struct LimbsFile {
 /// Points sampled along each limb for the visibility truth.
 const VISIBILITY_SAMPLES: usize = 400;
 
-/// Limb truth of every bar in one photo's scene.
+/// Limb truth of every bar in one photo's scene (a bar the camera is inside is left out).
 #[allow(clippy::too_many_arguments)] // the photo's full description; grouping it adds nothing
 pub fn limbs_truth(
     params: &Params,
@@ -383,7 +383,8 @@ pub fn limbs_truth(
     for leg in 0..4 {
         for side in Side::BOTH {
             let axis = bar_axis(params, legs, q, pose, leg, side).transformed(cam_from_base);
-            bars.push(bar_truth(
+            // A bar with the camera inside it has no limbs: it is left out.
+            bars.extend(bar_truth(
                 &axis.point,
                 &axis.dir,
                 params.l,
@@ -413,16 +414,11 @@ fn bar_truth(
     tag: u32,
     leg: usize,
     side: Side,
-) -> BarTruth {
+) -> Option<BarTruth> {
     // Axis point nearest the optical centre, and the two tangent planes through the centre.
     let x0 = top - u * top.coords.dot(u);
-    let h = x0.coords.norm();
-    let e = x0.coords / h;
-    let t = u.cross(&e);
-    let cos = (r / h).min(1.0);
-    let sin = (1.0 - cos * cos).sqrt();
-    let limbs = [-1.0, 1.0].map(|sign| {
-        let n = e * cos + t * (sign * sin);
+    let normals = limb_plane_normals(top, u, r)?;
+    let limbs = normals.map(|n| {
         let start = top - n * r;
         let end = start + u * length;
         let mut visible = Vec::new();
@@ -473,7 +469,7 @@ fn bar_truth(
         .map(|l| l.visible.iter().map(|[a, b]| b - a).sum::<f64>())
         .sum::<f64>()
         / 2.0;
-    BarTruth {
+    Some(BarTruth {
         leg: leg + 1,
         side: side.sign() as i8,
         radius: r,
@@ -481,5 +477,5 @@ fn bar_truth(
         point: x0.coords.into(),
         limbs,
         visible_fraction: fraction,
-    }
+    })
 }
