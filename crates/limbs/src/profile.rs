@@ -259,8 +259,10 @@ pub fn fit(
         q[2] = q[2].clamp(0.2, 5.0);
         q[3] = q[3].clamp(-1.5, 1.5);
     };
-    let cost = |p: &SVector<f64, 4>| project(samples, p).map(|(r, _)| r.norm_squared());
-    let mut current = cost(&p)?;
+    // The residuals and amplitudes at the current point: each accepted trial's are kept, not
+    // recomputed.
+    let mut at_p = project(samples, &p)?;
+    let mut current = at_p.0.norm_squared();
     let mut lambda = 1e-3;
     let jacobian =
         |p: &SVector<f64, 4>, r0: &DVector<f64>, columns: usize| -> Option<DMatrix<f64>> {
@@ -275,10 +277,9 @@ pub fn fit(
             Some(jac)
         };
     for _ in 0..20 {
-        let (r0, _) = project(samples, &p)?;
-        let jac = jacobian(&p, &r0, free)?;
+        let jac = jacobian(&p, &at_p.0, free)?;
         let jtj = jac.transpose() * &jac;
-        let jtr = jac.transpose() * &r0;
+        let jtr = jac.transpose() * &at_p.0;
         let mut improved = false;
         let mut small = false;
         for _ in 0..8 {
@@ -296,11 +297,13 @@ pub fn fit(
                 q[k] += step[k];
             }
             clamp(&mut q);
-            if let Some(c) = cost(&q) {
+            if let Some(trial) = project(samples, &q) {
+                let c = trial.0.norm_squared();
                 if c < current {
                     small = step.norm() < 1e-4 || (current - c) < 1e-7 * current;
                     p = q;
                     current = c;
+                    at_p = trial;
                     lambda = (lambda * 0.3).max(1e-9);
                     improved = true;
                     break;
@@ -312,7 +315,7 @@ pub fn fit(
             break;
         }
     }
-    let (residual, amplitudes) = project(samples, &p)?;
+    let (residual, amplitudes) = at_p;
     let dof = (n as f64 - (4 + free) as f64).max(1.0);
     let variance = residual.norm_squared() / dof;
     // Covariance of (c, w) from the Gauss–Newton Hessian of the projected problem.

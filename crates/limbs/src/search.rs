@@ -83,29 +83,27 @@ fn blur(image: &[f32], width: usize, height: usize, sigma: f64) -> Vec<f32> {
         .collect();
     let total: f32 = kernel.iter().sum();
     let kernel: Vec<f32> = kernel.iter().map(|k| k / total).collect();
-    let mut horizontal = vec![0.0; width * height];
-    for y in 0..height {
-        for x in 0..width {
-            let mut sum = 0.0;
-            for (k, w) in kernel.iter().enumerate() {
-                let sx = (x as i64 + k as i64 - radius).clamp(0, width as i64 - 1) as usize;
-                sum += w * image[y * width + sx];
+    // One separable pass along x or y, borders clamped.
+    let pass = |source: &[f32], along_x: bool| -> Vec<f32> {
+        let mut out = vec![0.0; width * height];
+        for y in 0..height {
+            for x in 0..width {
+                let mut sum = 0.0;
+                for (k, w) in kernel.iter().enumerate() {
+                    let offset = k as i64 - radius;
+                    let i = if along_x {
+                        y * width + (x as i64 + offset).clamp(0, width as i64 - 1) as usize
+                    } else {
+                        (y as i64 + offset).clamp(0, height as i64 - 1) as usize * width + x
+                    };
+                    sum += w * source[i];
+                }
+                out[y * width + x] = sum;
             }
-            horizontal[y * width + x] = sum;
         }
-    }
-    let mut out = vec![0.0; width * height];
-    for y in 0..height {
-        for x in 0..width {
-            let mut sum = 0.0;
-            for (k, w) in kernel.iter().enumerate() {
-                let sy = (y as i64 + k as i64 - radius).clamp(0, height as i64 - 1) as usize;
-                sum += w * horizontal[sy * width + x];
-            }
-            out[y * width + x] = sum;
-        }
-    }
-    out
+        out
+    };
+    pass(&pass(image, true), false)
 }
 
 /// A rigid motion of the image plane (rotation about `pivot`, then a shift) with an offset
