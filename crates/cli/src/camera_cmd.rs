@@ -101,19 +101,7 @@ pub fn run_command(args: &Args) -> Result<Outcome> {
     check_writable(&args.out, overwrite)?;
     check_writable(&yaml_path, overwrite)?;
     let board = board_of(args)?;
-    let count = legcal_camera::list_images(&args.folder)?.0.len();
-    let bar = ProgressBar::new(count as u64).with_style(
-        ProgressStyle::with_template("detecting boards {bar:30} {pos}/{len} photos {elapsed}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let options = CalibrationOptions {
-        rational: args.rational,
-        ..CalibrationOptions::default()
-    };
-    let result = run(&args.folder, &board, &options, &|| bar.inc(1))
-        .with_context(|| format!("cannot calibrate from {}", args.folder.display()))?;
-    bar.finish_and_clear();
-    let file = camera_file(&result, &board, &args.folder);
+    let (file, result) = calibrate(&args.folder, &board, args.rational)?;
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("cannot create {}", parent.display()))?;
@@ -145,6 +133,23 @@ pub fn run_command(args: &Args) -> Result<Outcome> {
         return Ok(Outcome::GateFailed);
     }
     Ok(Outcome::Ok)
+}
+
+/// Detects the boards (with a progress bar) and calibrates; the file content and the run.
+pub fn calibrate(folder: &Path, board: &BoardSpec, rational: bool) -> Result<(CameraFile, CameraRun)> {
+    let count = legcal_camera::list_images(folder)?.0.len();
+    let bar = ProgressBar::new(count as u64).with_style(
+        ProgressStyle::with_template("detecting boards {bar:30} {pos}/{len} photos {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let options = CalibrationOptions {
+        rational,
+        ..CalibrationOptions::default()
+    };
+    let result = run(folder, board, &options, &|| bar.inc(1))
+        .with_context(|| format!("cannot calibrate from {}", folder.display()))?;
+    bar.finish_and_clear();
+    Ok((camera_file(&result, board, folder), result))
 }
 
 fn relative(path: &Path, folder: &Path) -> String {
@@ -225,7 +230,7 @@ fn camera_file(result: &CameraRun, board: &BoardSpec, folder: &Path) -> CameraFi
 
 /// What mrcal prints: RMS and worst residual, outliers and which, per-view residuals worst
 /// first, standard deviations, projection uncertainty.
-fn report(file: &CameraFile) -> String {
+pub fn report(file: &CameraFile) -> String {
     let used: Vec<&ViewRecord> = file.views.iter().filter(|v| v.used).collect();
     let worst = used
         .iter()

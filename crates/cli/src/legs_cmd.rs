@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use legcal_dataset::output::{check_writable, write_file, Overwrite};
-use legcal_dataset::{legs_csv, AxesFile, BarObservation, CameraFile, I4Config, Photo, ToolStamp};
+use legcal_dataset::{
+    legs_csv, AxesFile, BarObservation, CameraFile, I4Config, LimbObservation, Photo, ToolStamp,
+};
 use legcal_limbs::{measure_photo, Prior, SearchRange};
 use legcal_model::Line3;
 use nalgebra::Point3;
@@ -45,8 +47,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
         Overwrite::Refuse
     };
     check_writable(&args.out, overwrite)?;
-    let config_path = args.dataset.join("i4.toml");
-    let config = I4Config::load(&config_path)?;
+    let config = I4Config::load(&args.dataset.join("i4.toml"))?;
     let rows = legs_csv::load(&args.dataset.join("legs.csv"))?;
     let camera = CameraFile::load(&args.camera)?.camera().with_context(|| {
         format!(
@@ -54,7 +55,51 @@ pub fn run(args: &Args) -> Result<Outcome> {
             args.camera.display()
         )
     })?;
-    let camera_prior = config.camera_prior.with_context(|| {
+    let overlays = args.overlays.as_deref().map(|dir| (dir, "png"));
+    let measured = measure_dataset(&args.dataset, &config, &rows, &camera, overlays)?;
+    for warning in &measured.warnings {
+        eprintln!("warning: {warning}");
+    }
+    let file = AxesFile::from_photos(&measured.photos, Some(ToolStamp::of_this_process()));
+    write_file(&args.out, &file.to_json(), overwrite)?;
+    println!(
+        "{} bars in {} of {} photos written to {}",
+        measured.bars_found,
+        measured.photos.len(),
+        rows.len(),
+        args.out.display()
+    );
+    if !measured.excluded.is_empty() {
+        println!(
+            "photos excluded (no bar found): {}",
+            measured.excluded.join(", ")
+        );
+    }
+    Ok(Outcome::Ok)
+}
+
+/// What the limb stage gave for a dataset.
+pub struct Measured {
+    /// Photos with at least one bar.
+    pub photos: Vec<Photo>,
+    /// Photos with none (unreadable, or no bar found).
+    pub excluded: Vec<String>,
+    /// Per photo and bar, in photo order.
+    pub warnings: Vec<String>,
+    pub bars_found: usize,
+}
+
+/// Measures every leg photo of `legs.csv` (in parallel, with a progress bar); overlays go to
+/// `overlays.0` with the file extension `overlays.1`.
+pub fn measure_dataset(
+    dataset: &Path,
+    config: &I4Config,
+    rows: &[legs_csv::LegRow],
+    camera: &legcal_lens::Camera,
+    overlays: Option<(&Path, &str)>,
+) -> Result<Measured> {
+    let config_path = dataset.join("i4.toml");
+    let camera_prior = config.camera_prior.as_ref().with_context(|| {
         format!(
             "{}: [camera_prior] is missing: give the camera's rough position, look_at and image_up in the base frame",
             config_path.display()
@@ -70,7 +115,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
             )
         })?,
     };
-    if let Some(dir) = &args.overlays {
+    if let Some((dir, _)) = overlays {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let bar = ProgressBar::new(rows.len() as u64).with_style(
@@ -81,55 +126,46 @@ pub fn run(args: &Args) -> Result<Outcome> {
     let outcomes: Vec<PhotoOutcome> = rows
         .par_iter()
         .map(|row| {
-            let outcome = measure_row(
-                &args.dataset,
-                row,
-                &camera,
-                &prior,
-                &range,
-                args.overlays.as_deref(),
-            );
+            let outcome = measure_row(dataset, row, camera, &prior, &range, overlays);
             bar.inc(1);
             outcome
         })
         .collect();
     bar.finish_and_clear();
 
-    let mut photos = Vec::new();
-    let mut excluded = Vec::new();
-    let mut bars_found = 0;
-    for (row, outcome) in rows.iter().zip(&outcomes) {
-        for warning in &outcome.warnings {
-            eprintln!("warning: {warning}");
-        }
-        match &outcome.photo {
+    let mut measured = Measured {
+        photos: Vec::new(),
+        excluded: Vec::new(),
+        warnings: Vec::new(),
+        bars_found: 0,
+    };
+    for (row, outcome) in rows.iter().zip(outcomes) {
+        measured.warnings.extend(outcome.warnings);
+        match outcome.photo {
             Some(photo) if !photo.bars.is_empty() => {
-                bars_found += photo.bars.len();
-                photos.push(photo.clone());
+                measured.bars_found += photo.bars.len();
+                measured.photos.push(photo);
             }
-            _ => excluded.push(row.image.clone()),
+            _ => measured.excluded.push(row.image.clone()),
         }
     }
-    if photos.is_empty() {
+    if measured.photos.is_empty() {
         anyhow::bail!(
             "no bar was found in any of the {} photos of {}; check the camera calibration, [camera_prior] in i4.toml, and the overlays (--overlays)",
             rows.len(),
-            args.dataset.display()
+            dataset.display()
         );
     }
-    let file = AxesFile::from_photos(&photos, Some(ToolStamp::of_this_process()));
-    write_file(&args.out, &file.to_json(), overwrite)?;
-    println!(
-        "{} bars in {} of {} photos written to {}",
-        bars_found,
-        photos.len(),
-        rows.len(),
-        args.out.display()
-    );
-    if !excluded.is_empty() {
-        println!("photos excluded (no bar found): {}", excluded.join(", "));
+    Ok(measured)
+}
+
+/// The overlay file of a photo: its dataset path flattened, with `extension`.
+pub fn overlay_name(image: &str, extension: &str) -> String {
+    let flat = image.replace(['/', '\\'], "_");
+    match flat.rsplit_once('.') {
+        Some((stem, _)) => format!("{stem}.{extension}"),
+        None => format!("{flat}.{extension}"),
     }
-    Ok(Outcome::Ok)
 }
 
 fn measure_row(
@@ -138,7 +174,7 @@ fn measure_row(
     camera: &legcal_lens::Camera,
     prior: &Prior,
     range: &SearchRange,
-    overlays: Option<&Path>,
+    overlays: Option<(&Path, &str)>,
 ) -> PhotoOutcome {
     let path = dataset.join(&row.image);
     let grey = match image::open(&path) {
@@ -188,10 +224,10 @@ fn measure_row(
             )
         })
         .collect();
-    if let Some(dir) = overlays {
+    if let Some((dir, extension)) = overlays {
         let overlay =
             legcal_limbs::overlay::draw(grey.as_raw(), grey.width(), grey.height(), &measured);
-        let name = dir.join(row.image.replace(['/', '\\'], "_"));
+        let name = dir.join(overlay_name(&row.image, extension));
         if let Err(e) = overlay.save(&name) {
             warnings.push(format!("{}: overlay not written ({e})", name.display()));
         }
@@ -209,6 +245,13 @@ fn measure_row(
             cov: Some(b.covariance),
             edge_rms_px: Some(b.edge_rms_px),
             n_points: Some(b.n_points as u64),
+            limbs: Some(b.limbs.clone().map(|l| LimbObservation {
+                normal: l.normal,
+                cov: l.covariance,
+                ends: l.ends,
+                n_points: l.points_used as u64,
+                rms_px: l.rms_px,
+            })),
         })
         .collect();
     PhotoOutcome {

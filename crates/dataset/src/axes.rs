@@ -3,11 +3,17 @@
 //! ```json
 //! {"photos": [{"image": "legs/0001.png", "q": [q1, q2, q3, q4], "set": "lock1",
 //!   "bars": [{"leg": 1, "side": 1, "u": [..], "point": [..], "cov": [[..6×6..]],
-//!             "edge_rms_px": 0.05, "n_points": 350}]}]}
+//!             "edge_rms_px": 0.05, "n_points": 350,
+//!             "limbs": [{"normal": [..], "cov": [[..3×3..]], "ends": [[x, y], [x, y]],
+//!                        "n_points": 170, "rms_px": 0.05}, {..}]}]}]}
 //! ```
 //!
 //! `u` points from the base towards the plate; `point` is the axis point nearest the optical
-//! centre; `cov` (optional) is over `(u, point)`. Non-finite numbers are a common product of
+//! centre; `cov` (optional) is over `(u, point)`. `limbs` (optional, legcal's addition) are the
+//! two limb lines the axis came from, the measurements the global refinement weighs: each the
+//! unit normal of its plane through the optical centre (camera frame, undistorted normalized
+//! coordinates, oriented so that the bar's side is positive), its 3×3 covariance, and the
+//! first and last edge points projected on the line (normalized coordinates). Non-finite numbers are a common product of
 //! other tools (Python writes `NaN`), so they are read and then reported by photo and bar
 //! rather than failing the parse at a line and column.
 
@@ -15,7 +21,7 @@ use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 use legcal_model::{Line3, Side};
-use nalgebra::{Matrix6, Point3, Vector3};
+use nalgebra::{Matrix3, Matrix6, Point3, Vector2, Vector3};
 use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::legs_csv::{LegRow, PoseSet};
@@ -62,6 +68,33 @@ pub struct BarRecord {
     pub edge_rms_px: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub n_points: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limbs: Option<Vec<LimbRecord>>,
+}
+
+/// One limb line as written in `axes.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LimbRecord {
+    #[serde(deserialize_with = "lenient_array")]
+    pub normal: [f64; 3],
+    pub cov: [[f64; 3]; 3],
+    pub ends: [[f64; 2]; 2],
+    pub n_points: u64,
+    #[serde(deserialize_with = "lenient_number")]
+    pub rms_px: f64,
+}
+
+/// A checked limb line: the plane through the optical centre tangent to the bar.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LimbObservation {
+    /// Unit normal (camera frame), positive on the bar's side.
+    pub normal: Vector3<f64>,
+    /// Covariance of `normal` (rank 2, ⊥ `normal`).
+    pub cov: Matrix3<f64>,
+    /// First and last edge point projected on the line, undistorted normalized coordinates.
+    pub ends: [Vector2<f64>; 2],
+    pub n_points: u64,
+    pub rms_px: f64,
 }
 
 /// A checked photo: encoders, set, and the bars seen.
@@ -85,6 +118,8 @@ pub struct BarObservation {
     pub cov: Option<Matrix6<f64>>,
     pub edge_rms_px: Option<f64>,
     pub n_points: Option<u64>,
+    /// The two limb lines, when the file has them.
+    pub limbs: Option<[LimbObservation; 2]>,
 }
 
 impl Photo {
@@ -165,6 +200,41 @@ fn nulls_for_non_finite(text: &str) -> String {
         }
     }
     out
+}
+
+/// Checks a bar's `limbs`: two of them, finite, unit normals, a positive semi-definite
+/// covariance.
+fn check_limbs(limbs: &[LimbRecord]) -> Result<[LimbObservation; 2], String> {
+    if limbs.len() != 2 {
+        return Err(format!("limbs has {} entries, a bar has 2", limbs.len()));
+    }
+    let one = |l: &LimbRecord| -> Result<LimbObservation, String> {
+        let normal = Vector3::from(l.normal);
+        let cov = Matrix3::from_fn(|r, k| l.cov[r][k]);
+        let finite = normal.iter().chain(cov.iter()).all(|v| v.is_finite())
+            && l.ends.iter().flatten().all(|v| v.is_finite())
+            && l.rms_px.is_finite();
+        if !finite {
+            return Err("non-finite value in a limb".to_string());
+        }
+        if (normal.norm() - 1.0).abs() > 1e-6 {
+            return Err(format!(
+                "a limb normal has length {:.6}, not 1",
+                normal.norm()
+            ));
+        }
+        if cov.symmetric_eigenvalues().min() < -1e-12 * cov.norm().max(1e-30) {
+            return Err("a limb covariance is not positive semi-definite".to_string());
+        }
+        Ok(LimbObservation {
+            normal,
+            cov,
+            ends: l.ends.map(Vector2::from),
+            n_points: l.n_points,
+            rms_px: l.rms_px,
+        })
+    };
+    Ok([one(&limbs[0])?, one(&limbs[1])?])
 }
 
 impl AxesFile {
@@ -284,6 +354,10 @@ impl AxesFile {
                         ),
                     ));
                 }
+                let limbs = match &bar.limbs {
+                    None => None,
+                    Some(limbs) => Some(check_limbs(limbs).map_err(|why| bad(format!("{name}: {why}")))?),
+                };
                 bars.push(BarObservation {
                     leg,
                     side,
@@ -291,6 +365,7 @@ impl AxesFile {
                     cov: bar.cov.map(|c| Matrix6::from_fn(|r, k| c[r][k])),
                     edge_rms_px: bar.edge_rms_px,
                     n_points: bar.n_points,
+                    limbs,
                 });
             }
             photos.push(Photo {
@@ -339,6 +414,20 @@ impl AxesFile {
                             }),
                             edge_rms_px: b.edge_rms_px,
                             n_points: b.n_points,
+                            limbs: b.limbs.as_ref().map(|limbs| {
+                                limbs
+                                    .iter()
+                                    .map(|l| LimbRecord {
+                                        normal: l.normal.into(),
+                                        cov: std::array::from_fn(|r| {
+                                            std::array::from_fn(|k| l.cov[(r, k)])
+                                        }),
+                                        ends: l.ends.map(|e| e.into()),
+                                        n_points: l.n_points,
+                                        rms_px: l.rms_px,
+                                    })
+                                    .collect()
+                            }),
                         })
                         .collect(),
                 })
@@ -379,6 +468,36 @@ mod tests {
         let again = AxesFile::from_photos(&photos, None).to_json();
         let (back, _) = check_str(&again, None).unwrap();
         assert_eq!(back, photos);
+    }
+
+    const LIMBS: &str = r#""limbs": [
+        {"normal": [0.6, 0.0, 0.8], "cov": [[1e-8, 0, 0], [0, 1e-8, 0], [0, 0, 1e-8]],
+         "ends": [[-0.1, -0.2], [-0.1, 0.3]], "n_points": 170, "rms_px": 0.05},
+        {"normal": [0.0, 0.6, 0.8], "cov": [[1e-8, 0, 0], [0, 1e-8, 0], [0, 0, 1e-8]],
+         "ends": [[0.1, -0.2], [0.1, 0.3]], "n_points": 160, "rms_px": 0.06}]"#;
+
+    #[test]
+    fn limb_lines_round_trip_and_bad_ones_are_named() {
+        let text = ONE_PHOTO.replace("\"n_points\": 350", &format!("\"n_points\": 350, {LIMBS}"));
+        let (photos, _) = check_str(&text, None).unwrap();
+        let limbs = photos[0].bars[0].limbs.as_ref().unwrap();
+        assert_eq!(limbs[1].n_points, 160);
+        assert_eq!(limbs[0].ends[1], Vector2::new(-0.1, 0.3));
+        let (back, _) = check_str(&AxesFile::from_photos(&photos, None).to_json(), None).unwrap();
+        assert_eq!(back, photos);
+
+        let cases = [
+            (text.replace("[0.6, 0.0, 0.8]", "[0.6, 0.0, 0.9]"), "length"),
+            (text.replace("[[1e-8, 0, 0], [0, 1e-8, 0], [0, 0, 1e-8]],\n         \"ends\": [[0.1", "[[-1e-8, 0, 0], [0, 1e-8, 0], [0, 0, 1e-8]],\n         \"ends\": [[0.1"), "positive semi-definite"),
+            (text.replace("\"rms_px\": 0.06", "\"rms_px\": NaN"), "non-finite"),
+        ];
+        for (bad, expected) in cases {
+            let message = check_str(&bad, None).unwrap_err().to_string();
+            assert!(
+                message.contains(expected) && message.contains("leg 1 side +1"),
+                "{expected}: {message}"
+            );
+        }
     }
 
     #[test]

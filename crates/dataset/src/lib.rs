@@ -20,7 +20,7 @@ pub mod truth;
 use std::fmt;
 use std::path::PathBuf;
 
-pub use axes::{AxesFile, BarObservation, Photo};
+pub use axes::{AxesFile, BarObservation, LimbObservation, Photo};
 pub use camera_file::CameraFile;
 pub use config::I4Config;
 pub use legs_csv::{LegRow, PoseSet};

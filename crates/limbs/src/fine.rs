@@ -134,6 +134,9 @@ pub struct LimbLine {
     /// RMS distance of the used points from the line, px.
     pub rms_px: f64,
     pub points_used: usize,
+    /// The first and last used edge points projected on the line (undistorted normalized
+    /// coordinates): the stretch of the limb that was measured.
+    pub ends: [Vector2<f64>; 2],
     /// The edge points used (pixels, distorted) for overlays.
     pub points_px: Vec<Vector2<f64>>,
 }
@@ -250,11 +253,23 @@ pub fn fit_limb_line(camera: &Camera, points: &[(Vector2<f64>, f64)]) -> Option<
             covariance += v * v.transpose() * (reduced / value);
         }
     }
+    // The measured stretch: the extreme used points along the line, projected on it.
+    let along = Vector2::new(-normal.y, normal.x) / scale;
+    let foot = -Vector2::new(normal.x, normal.y) * (normal.z / (scale * scale));
+    let (low, high) = rays
+        .iter()
+        .zip(&used)
+        .filter(|(_, k)| **k)
+        .map(|((r, _, _), _)| along.dot(&Vector2::new(r.x, r.y)))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
+            (lo.min(t), hi.max(t))
+        });
     Some(LimbLine {
         normal,
         covariance,
         rms_px: (sum2 / count as f64).sqrt(),
         points_used: count,
+        ends: [foot + along * low, foot + along * high],
         points_px,
     })
 }

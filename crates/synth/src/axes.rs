@@ -413,6 +413,7 @@ fn observe(
         cov: Some(cov),
         edge_rms_px: None,
         n_points: None,
+        limbs: None,
     }
 }
 

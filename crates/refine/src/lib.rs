@@ -1,0 +1,642 @@
+//! Maximum-likelihood refinement of the I4 parameters and the camera pose from the limb lines.
+//!
+//! The four steps (`legcal-identify`) use each bar's axis, whose depth comes from the bar's
+//! apparent width: the weakest measurement of the photos. This stage goes back to what the
+//! photos measure, the limb lines, and fits the whole mechanism to all of them at once:
+//!
+//! - unknowns: the seven parameters, `cam_from_base` (a rotation vector applied on the left of
+//!   the starting rotation, and the translation), and nuisance unknowns that absorb what the
+//!   edge model may get wrong: the bars' effective radius, a constant edge bias `b` (px,
+//!   positive outwards: every limb seen `b` px outside the true one), the focal scale `κ`
+//!   (`f_true = f·(1 + κ)`) and a principal point shift (px);
+//! - model: for each photo, the direct kinematics at its encoders, each bar's axis
+//!   (`legcal_model::bar_axis`), its two limb planes (`legcal_model::limb_plane_normals`), moved
+//!   into the calibrated camera's normalized coordinates (`n ↦ (n_x, n_y, n_z (1+κ) − n_x δx −
+//!   n_y δy)`, `δ = shift / f`) and outwards by `b/f`;
+//! - residuals: for each measured limb line, the signed distances (px) of its two measured end
+//!   points from the predicted line, whitened by their covariance (from the limb line's 3×3
+//!   covariance); a prior residual per intrinsic unknown in [`Intrinsics::Prior`];
+//! - robust: Huber weights on each limb's whitened residual (iteratively reweighted);
+//! - uncertainty: the inverse information matrix, the limb part scaled by the a-posteriori
+//!   variance factor `χ²/(m − n)`; and the Cramér–Rao bound of the same problem for edge points
+//!   of a given noise (`crb_sigma_px`), with the nuisance unknowns free and held.
+//!
+//! The encoders are metric and exact, so the scale comes from the mechanism: a wrong width
+//! (edge bias, radius) or focal length moves every bar's depth in a way the closed kinematic
+//! loops cannot follow, and the refinement can tell them apart. The derivation:
+//! `docs/math/refinement.md`.
+
+use std::collections::BTreeMap;
+
+use legcal_dataset::Photo;
+use legcal_lsq::{numeric_jacobian, solve, Options as SolverOptions, Report};
+use legcal_model::{bar_axis, direct, limb_plane_normals, LegGeometry, Params, Side};
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix2, Translation3, UnitQuaternion};
+use nalgebra::{Vector2, Vector3};
+
+use serde::Serialize;
+
+/// The unknowns, in the order of the full vector.
+pub const UNKNOWN_NAMES: [&str; 18] = [
+    "H",
+    "q02",
+    "q03",
+    "q04",
+    "S",
+    "D",
+    "L",
+    "cam_rot_x",
+    "cam_rot_y",
+    "cam_rot_z",
+    "cam_t_x",
+    "cam_t_y",
+    "cam_t_z",
+    "radius_change",
+    "edge_bias_px",
+    "focal_scale",
+    "cx_shift_px",
+    "cy_shift_px",
+];
+const ROTATION: usize = 7;
+const TRANSLATION: usize = 10;
+const RADIUS: usize = 13;
+const BIAS: usize = 14;
+const SCALE: usize = 15;
+const CX: usize = 16;
+const CY: usize = 17;
+const FULL: usize = 18;
+
+/// Central-difference steps of the numerical Jacobian, per unknown (m, rad, px, unitless).
+const STEPS: [f64; FULL] = [
+    1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-7, 1e-7, 1e-7, 1e-6, 1e-6, 1e-6, 1e-6, 1e-3, 1e-6,
+    1e-3, 1e-3,
+];
+
+/// Median of a χ² variable with 2 degrees of freedom (the squared norm of a limb's two
+/// whitened residuals): turns the median into a robust variance.
+const CHI2_2_MEDIAN: f64 = 1.386_294_361;
+
+/// How the refinement treats the camera's intrinsics.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Intrinsics {
+    /// Held at the calibration's values; the parameters' standard deviations leave the
+    /// camera's own uncertainty out.
+    Fixed,
+    /// Focal scale and principal point estimated with the calibration as a prior (standard
+    /// deviations: relative, px, px): the camera's uncertainty propagates into the parameters,
+    /// and the leg photos may sharpen it.
+    Prior {
+        focal_scale_std: f64,
+        cx_std_px: f64,
+        cy_std_px: f64,
+    },
+    /// Focal scale and principal point estimated from the leg photos alone.
+    Free,
+}
+
+/// What to estimate and how.
+#[derive(Clone, Debug)]
+pub struct Options {
+    pub legs: LegGeometry,
+    /// The calibrated focal length (px) that turns normalized coordinates into pixels.
+    pub focal_px: f64,
+    pub intrinsics: Intrinsics,
+    pub estimate_radius: bool,
+    pub estimate_edge_bias: bool,
+    /// Huber threshold on a limb's whitened residual norm, in robust standard deviations;
+    /// `None` for plain least squares.
+    pub huber_k: Option<f64>,
+    /// Edge-point noise (px) for the Cramér–Rao bound.
+    pub crb_sigma_px: f64,
+}
+
+impl Options {
+    /// Everything estimated, intrinsics as given, Huber at 3σ, bound for 0.1 px points.
+    pub fn new(legs: LegGeometry, focal_px: f64, intrinsics: Intrinsics) -> Options {
+        Options {
+            legs,
+            focal_px,
+            intrinsics,
+            estimate_radius: true,
+            estimate_edge_bias: true,
+            huber_k: Some(3.0),
+            crb_sigma_px: 0.1,
+        }
+    }
+}
+
+/// Why the refinement cannot run.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum RefineError {
+    #[error("no bar carries its limb lines (\"limbs\" in axes.json): the refinement weighs the limb lines; measure the photos with `legcal legs`")]
+    NoLimbLines,
+    #[error("{limbs} limb lines for {unknowns} unknowns: too few to refine")]
+    TooFewLimbs { limbs: usize, unknowns: usize },
+    #[error("the starting parameters cannot place the plate for any photo: {reason}")]
+    NoPose { reason: String },
+    #[error("the information matrix is singular: {which} cannot be told apart from the rest with these photos")]
+    Singular { which: String },
+    #[error("the refinement did not converge ({termination})")]
+    NotConverged { termination: String },
+}
+
+/// The starting point (the four steps).
+#[derive(Clone, Copy, Debug)]
+pub struct Start {
+    pub params: Params,
+    pub cam_from_base: Isometry3<f64>,
+}
+
+/// One unknown's estimate, standard deviation and Cramér–Rao bounds.
+#[derive(Clone, Debug, Serialize)]
+pub struct Unknown {
+    pub name: &'static str,
+    pub value: f64,
+    pub std: f64,
+    /// Bound with every nuisance unknown estimated.
+    pub crb: f64,
+    /// Bound with the nuisance unknowns held at their estimates (kinematics and pose only).
+    pub crb_nuisance_held: Option<f64>,
+}
+
+/// One limb line's residual at the estimate.
+#[derive(Clone, Debug, Serialize)]
+pub struct LimbResidual {
+    pub image: String,
+    /// 1-based leg, side ±1, limb 1 or 2 (the order of `axes.json`).
+    pub leg: usize,
+    pub side: i8,
+    pub limb: usize,
+    /// Signed distances of the measured end points from the predicted line (px, positive
+    /// towards the bar).
+    pub ends_px: [f64; 2],
+    /// Norm of the whitened residuals (units of the limb's own standard deviation).
+    pub normalized: f64,
+    /// Huber weight (1 = not down-weighted).
+    pub weight: f64,
+}
+
+/// One photo's residuals.
+#[derive(Clone, Debug, Serialize)]
+pub struct PhotoResidual {
+    pub image: String,
+    pub limbs: usize,
+    pub rms_px: f64,
+    pub worst_px: f64,
+    /// Limbs whose Huber weight fell below 1.
+    pub downweighted: usize,
+}
+
+/// The refined estimate and its report.
+#[derive(Clone, Debug)]
+pub struct Refined {
+    pub params: Params,
+    pub cam_from_base: Isometry3<f64>,
+    /// Effective bar radius (m), edge bias (px), focal scale, principal point shift (px).
+    pub radius_m: f64,
+    pub edge_bias_px: f64,
+    pub focal_scale: f64,
+    pub principal_shift_px: [f64; 2],
+    /// Every estimated unknown (names as [`UNKNOWN_NAMES`]).
+    pub unknowns: Vec<Unknown>,
+    /// Standard deviations and Cramér–Rao bounds of the seven parameters (m).
+    pub std: Params,
+    pub crb: Params,
+    pub crb_nuisance_held: Params,
+    /// χ² of the limb residuals over its degrees of freedom (1 when the limb covariances are
+    /// right).
+    pub variance_factor: f64,
+    pub limbs: Vec<LimbResidual>,
+    /// Worst first.
+    pub photos: Vec<PhotoResidual>,
+    /// Photos left out because the starting parameters cannot place their plate.
+    pub photos_left_out: Vec<String>,
+    /// The last solve.
+    pub report: Report,
+    /// Covariance over the estimated unknowns (the order of `unknowns`).
+    pub covariance: DMatrix<f64>,
+}
+
+/// One limb line, ready to be compared with the model.
+struct Measurement {
+    photo: usize,
+    leg: usize,
+    side: Side,
+    limb: usize,
+    /// Which of `limb_plane_normals`' two normals this limb is.
+    predicted_index: usize,
+    /// The measured end points, homogeneous normalized coordinates.
+    ends: [Vector3<f64>; 2],
+    /// `L⁻¹` with `L Lᵀ` the covariance of the two end distances (px²).
+    whitening: Matrix2<f64>,
+    /// The same for the Cramér–Rao bound's edge-point noise.
+    crb_whitening: Matrix2<f64>,
+}
+
+/// The problem: measurements, photos' encoders, starting rotation and options.
+struct Problem<'a> {
+    photos: Vec<(&'a Photo, Vec<usize>)>,
+    measurements: Vec<Measurement>,
+    rotation0: UnitQuaternion<f64>,
+    options: &'a Options,
+}
+
+impl Problem<'_> {
+    fn params(full: &[f64]) -> Params {
+        Params::from_array(std::array::from_fn(|i| full[i]))
+    }
+
+    fn cam_from_base(&self, full: &[f64]) -> Isometry3<f64> {
+        let omega = Vector3::new(full[ROTATION], full[ROTATION + 1], full[ROTATION + 2]);
+        let rotation = UnitQuaternion::from_scaled_axis(omega) * self.rotation0;
+        Isometry3::from_parts(
+            Translation3::new(
+                full[TRANSLATION],
+                full[TRANSLATION + 1],
+                full[TRANSLATION + 2],
+            ),
+            rotation,
+        )
+    }
+
+    /// The predicted limb lines of one photo's bars, as normals in the calibrated camera's
+    /// normalized coordinates scaled so that `n·(x, y, 1)` is the signed distance towards the
+    /// bar (normalized units). `None` where the kinematics have no solution.
+    fn predict(&self, full: &[f64], photo: &Photo) -> Option<BTreeMap<(usize, Side), [Vector3<f64>; 2]>> {
+        let params = Self::params(full);
+        let pose = direct(&params, &photo.q).ok()?;
+        let cam_from_base = self.cam_from_base(full);
+        let f = self.options.focal_px;
+        let radius = self.options.legs.bar_radius + full[RADIUS];
+        let (kappa, dx, dy) = (full[SCALE], full[CX] / f, full[CY] / f);
+        let bias = full[BIAS] / f;
+        let mut out = BTreeMap::new();
+        for bar in &photo.bars {
+            let axis = bar_axis(&params, &self.options.legs, &photo.q, &pose, bar.leg, bar.side)
+                .transformed(&cam_from_base);
+            let normals = limb_plane_normals(&axis.point, &axis.dir, radius)?;
+            out.insert(
+                (bar.leg, bar.side),
+                normals.map(|n| {
+                    let mut m = Vector3::new(n.x, n.y, n.z * (1.0 + kappa) - n.x * dx - n.y * dy);
+                    let scale = (m.x * m.x + m.y * m.y).sqrt();
+                    m /= scale;
+                    m.z += bias;
+                    m
+                }),
+            );
+        }
+        Some(out)
+    }
+
+    /// The signed end distances (px) of every measurement.
+    fn distances(&self, full: &[f64]) -> Option<Vec<[f64; 2]>> {
+        let f = self.options.focal_px;
+        let mut out = vec![[0.0; 2]; self.measurements.len()];
+        for (photo, indices) in &self.photos {
+            let predicted = self.predict(full, photo)?;
+            for &i in indices {
+                let m = &self.measurements[i];
+                let n = predicted.get(&(m.leg, m.side))?[m.predicted_index];
+                out[i] = m.ends.map(|e| f * n.dot(&e));
+            }
+        }
+        Some(out)
+    }
+
+    /// Prior residuals of the intrinsic unknowns.
+    fn priors(&self, full: &[f64]) -> Vec<f64> {
+        match self.options.intrinsics {
+            Intrinsics::Prior {
+                focal_scale_std,
+                cx_std_px,
+                cy_std_px,
+            } => vec![
+                full[SCALE] / focal_scale_std,
+                full[CX] / cx_std_px,
+                full[CY] / cy_std_px,
+            ],
+            Intrinsics::Fixed | Intrinsics::Free => Vec::new(),
+        }
+    }
+
+    /// Whitened, weighted residuals, then the priors.
+    fn residuals(&self, full: &[f64], weights: &[f64], crb: bool) -> Option<DVector<f64>> {
+        let distances = self.distances(full)?;
+        let mut r = Vec::with_capacity(2 * distances.len() + 3);
+        for ((m, d), w) in self.measurements.iter().zip(&distances).zip(weights) {
+            let whitening = if crb { m.crb_whitening } else { m.whitening };
+            let white = whitening * Vector2::new(d[0], d[1]) * w.sqrt();
+            r.push(white.x);
+            r.push(white.y);
+        }
+        r.extend(self.priors(full));
+        Some(DVector::from_vec(r))
+    }
+}
+
+/// The estimated unknowns' indices in the full vector.
+fn active_unknowns(options: &Options) -> Vec<usize> {
+    let mut active: Vec<usize> = (0..RADIUS).collect();
+    if options.estimate_radius {
+        active.push(RADIUS);
+    }
+    if options.estimate_edge_bias {
+        active.push(BIAS);
+    }
+    if options.intrinsics != Intrinsics::Fixed {
+        active.extend([SCALE, CX, CY]);
+    }
+    active
+}
+
+/// `L⁻¹` for a 2×2 covariance, `None` unless positive definite.
+fn whitening_of(covariance: &Matrix2<f64>) -> Option<Matrix2<f64>> {
+    covariance.cholesky()?.l().try_inverse()
+}
+
+/// Refines the four steps' estimate from the photos' limb lines.
+pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refined, RefineError> {
+    let mut full0 = [0.0; FULL];
+    full0[..7].copy_from_slice(&start.params.to_array());
+    full0[TRANSLATION..TRANSLATION + 3].copy_from_slice(start.cam_from_base.translation.vector.as_slice());
+    let f = options.focal_px;
+    let mut problem = Problem {
+        photos: Vec::new(),
+        measurements: Vec::new(),
+        rotation0: start.cam_from_base.rotation,
+        options,
+    };
+    // Measurements, associated with the predicted normal nearest to each at the start.
+    let mut photos_left_out = Vec::new();
+    let mut last_reason = String::new();
+    for (p, photo) in photos.iter().enumerate() {
+        if photo.bars.iter().all(|b| b.limbs.is_none()) {
+            continue;
+        }
+        let Some(predicted) = problem.predict(&full0, photo) else {
+            last_reason = match direct(&start.params, &photo.q) {
+                Err(e) => e.to_string(),
+                Ok(_) => "a bar passes through the optical centre".to_string(),
+            };
+            photos_left_out.push(photo.image.clone());
+            continue;
+        };
+        let mut indices = Vec::new();
+        for bar in &photo.bars {
+            let (Some(limbs), Some(normals)) = (&bar.limbs, predicted.get(&(bar.leg, bar.side)))
+            else {
+                continue;
+            };
+            for (k, limb) in limbs.iter().enumerate() {
+                let predicted_index = if limb.normal.dot(&normals[0].normalize())
+                    >= limb.normal.dot(&normals[1].normalize())
+                {
+                    0
+                } else {
+                    1
+                };
+                let ends = limb.ends.map(|e| Vector3::new(e.x, e.y, 1.0));
+                let scale2 = limb.normal.x.powi(2) + limb.normal.y.powi(2);
+                let covariance = Matrix2::from_fn(|a, b| {
+                    f * f * (ends[a].transpose() * limb.cov * ends[b])[(0, 0)] / scale2
+                });
+                let n = limb.n_points.max(2) as f64;
+                let sigma2 = options.crb_sigma_px.powi(2);
+                let crb_covariance =
+                    Matrix2::new(4.0, -2.0, -2.0, 4.0) * (sigma2 / n);
+                let (Some(whitening), Some(crb_whitening)) =
+                    (whitening_of(&covariance), whitening_of(&crb_covariance))
+                else {
+                    continue;
+                };
+                indices.push(problem.measurements.len());
+                problem.measurements.push(Measurement {
+                    photo: p,
+                    leg: bar.leg,
+                    side: bar.side,
+                    limb: k,
+                    predicted_index,
+                    ends,
+                    whitening,
+                    crb_whitening,
+                });
+            }
+        }
+        if !indices.is_empty() {
+            problem.photos.push((photo, indices));
+        }
+    }
+    if problem.measurements.is_empty() {
+        if !photos_left_out.is_empty() {
+            return Err(RefineError::NoPose {
+                reason: last_reason,
+            });
+        }
+        return Err(RefineError::NoLimbLines);
+    }
+    let active = active_unknowns(options);
+    if problem.measurements.len() * 2 < 2 * active.len() {
+        return Err(RefineError::TooFewLimbs {
+            limbs: problem.measurements.len(),
+            unknowns: active.len(),
+        });
+    }
+    let expand = |x: &DVector<f64>| -> [f64; FULL] {
+        let mut full = full0;
+        for (k, &i) in active.iter().enumerate() {
+            full[i] = x[k];
+        }
+        full
+    };
+    let steps: Vec<f64> = active.iter().map(|&i| STEPS[i]).collect();
+    let mut x = DVector::from_iterator(active.len(), active.iter().map(|&i| full0[i]));
+    let mut weights = vec![1.0; problem.measurements.len()];
+    let solver_options = SolverOptions {
+        max_iterations: 100,
+        cost_tolerance: 1e-12,
+        step_tolerance: 1e-12,
+        ..SolverOptions::default()
+    };
+    let mut report = None;
+    let passes = if options.huber_k.is_some() { 6 } else { 1 };
+    for _ in 0..passes {
+        let model = |x: &DVector<f64>| {
+            let r = problem.residuals(&expand(x), &weights, false)?;
+            let j = numeric_jacobian(
+                |y| problem.residuals(&expand(y), &weights, false),
+                x,
+                &steps,
+            )?;
+            Some((r, j))
+        };
+        let solution = solve(x.clone(), model, &solver_options);
+        if !solution.report.usable {
+            return Err(RefineError::NotConverged {
+                termination: format!("{:?}", solution.report.termination),
+            });
+        }
+        x = solution.x;
+        report = Some(solution.report);
+        let Some(k) = options.huber_k else { break };
+        let norms = normalized_norms(&problem, &expand(&x));
+        let scale = robust_scale(&norms);
+        let next: Vec<f64> = norms
+            .iter()
+            .map(|&rho| if rho <= k * scale { 1.0 } else { k * scale / rho })
+            .collect();
+        let change = next
+            .iter()
+            .zip(&weights)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        weights = next;
+        if change < 0.01 {
+            break;
+        }
+    }
+    let Some(report) = report else {
+        return Err(RefineError::NotConverged {
+            termination: "no pass ran".to_string(),
+        });
+    };
+    let full = expand(&x);
+
+    // Information matrices: the limbs (scaled by the variance factor) and the priors.
+    let limb_rows = 2 * problem.measurements.len();
+    let ones = vec![1.0; weights.len()];
+    let jacobian = |crb: bool| {
+        let w = if crb { &ones } else { &weights };
+        numeric_jacobian(|y| problem.residuals(&expand(y), w, crb), &x, &steps)
+    };
+    let (Some(j), Some(j_crb)) = (jacobian(false), jacobian(true)) else {
+        return Err(RefineError::NotConverged {
+            termination: "the model has no value near the estimate".to_string(),
+        });
+    };
+    let residuals = problem
+        .residuals(&full, &weights, false)
+        .unwrap_or_else(|| DVector::zeros(0));
+    let chi2: f64 = residuals.rows(0, limb_rows.min(residuals.len())).norm_squared();
+    let dof = (limb_rows as f64 - active.len() as f64).max(1.0);
+    let variance_factor = chi2 / dof;
+    let information = |j: &DMatrix<f64>, factor: f64| {
+        let limbs = j.rows(0, limb_rows);
+        let priors = j.rows(limb_rows, j.nrows() - limb_rows);
+        limbs.transpose() * limbs / factor + priors.transpose() * priors
+    };
+    let invert = |info: &DMatrix<f64>| -> Result<DMatrix<f64>, RefineError> {
+        // Scale to unit diagonal before inverting: the unknowns span many orders of magnitude.
+        let d = DVector::from_iterator(info.nrows(), info.diagonal().iter().map(|v| 1.0 / v.max(1e-300).sqrt()));
+        let scaled = DMatrix::from_fn(info.nrows(), info.ncols(), |a, b| info[(a, b)] * d[a] * d[b]);
+        let svd = scaled.clone().svd(true, true);
+        if svd.singular_values.min() < 1e-13 * svd.singular_values.max() {
+            let k = svd.singular_values.imin();
+            let worst = svd.v_t.as_ref().map_or(0, |v| {
+                (0..info.nrows())
+                    .max_by(|&a, &b| v[(k, a)].abs().total_cmp(&v[(k, b)].abs()))
+                    .unwrap_or(0)
+            });
+            return Err(RefineError::Singular {
+                which: UNKNOWN_NAMES[active[worst]].to_string(),
+            });
+        }
+        let inverse = scaled.try_inverse().ok_or_else(|| RefineError::Singular {
+            which: "the unknowns".to_string(),
+        })?;
+        Ok(DMatrix::from_fn(info.nrows(), info.ncols(), |a, b| inverse[(a, b)] * d[a] * d[b]))
+    };
+    let covariance = invert(&information(&j, variance_factor))?;
+    let crb_covariance = invert(&information(&j_crb, 1.0))?;
+    // The bound with the nuisance unknowns held: the kinematics and pose columns only.
+    let core: Vec<usize> = (0..active.len()).filter(|&k| active[k] < RADIUS).collect();
+    let crb_core = invert(&information(&j_crb, 1.0).select_rows(&core).select_columns(&core))?;
+
+    let unknowns: Vec<Unknown> = active
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| Unknown {
+            name: UNKNOWN_NAMES[i],
+            value: full[i],
+            std: covariance[(k, k)].sqrt(),
+            crb: crb_covariance[(k, k)].sqrt(),
+            crb_nuisance_held: core.iter().position(|&c| c == k).map(|c| crb_core[(c, c)].sqrt()),
+        })
+        .collect();
+    let seven = |values: &dyn Fn(usize) -> f64| Params::from_array(std::array::from_fn(values));
+    let std = seven(&|i| unknowns[i].std);
+    let crb = seven(&|i| unknowns[i].crb);
+    let crb_nuisance_held = seven(&|i| unknowns[i].crb_nuisance_held.unwrap_or(f64::NAN));
+
+    // Residuals per limb and per photo.
+    let distances = problem.distances(&full).unwrap_or_default();
+    let norms = normalized_norms(&problem, &full);
+    let limbs: Vec<LimbResidual> = problem
+        .measurements
+        .iter()
+        .zip(&distances)
+        .zip(norms.iter().zip(&weights))
+        .map(|((m, d), (rho, w))| LimbResidual {
+            image: photos[m.photo].image.clone(),
+            leg: m.leg + 1,
+            side: m.side.sign() as i8,
+            limb: m.limb + 1,
+            ends_px: *d,
+            normalized: *rho,
+            weight: *w,
+        })
+        .collect();
+    let mut per_photo: Vec<PhotoResidual> = problem
+        .photos
+        .iter()
+        .map(|(photo, indices)| {
+            let values: Vec<f64> = indices.iter().flat_map(|&i| limbs[i].ends_px).collect();
+            PhotoResidual {
+                image: photo.image.clone(),
+                limbs: indices.len(),
+                rms_px: (values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64).sqrt(),
+                worst_px: values.iter().fold(0.0, |m, v| m.max(v.abs())),
+                downweighted: indices.iter().filter(|&&i| limbs[i].weight < 1.0).count(),
+            }
+        })
+        .collect();
+    per_photo.sort_by(|a, b| b.rms_px.total_cmp(&a.rms_px));
+    Ok(Refined {
+        params: Problem::params(&full),
+        cam_from_base: problem.cam_from_base(&full),
+        radius_m: options.legs.bar_radius + full[RADIUS],
+        edge_bias_px: full[BIAS],
+        focal_scale: full[SCALE],
+        principal_shift_px: [full[CX], full[CY]],
+        unknowns,
+        std,
+        crb,
+        crb_nuisance_held,
+        variance_factor,
+        limbs,
+        photos: per_photo,
+        photos_left_out,
+        report,
+        covariance,
+    })
+}
+
+/// Each limb's whitened residual norm (unweighted).
+fn normalized_norms(problem: &Problem, full: &[f64]) -> Vec<f64> {
+    let ones = vec![1.0; problem.measurements.len()];
+    match problem.residuals(full, &ones, false) {
+        Some(r) => (0..problem.measurements.len())
+            .map(|i| (r[2 * i].powi(2) + r[2 * i + 1].powi(2)).sqrt())
+            .collect(),
+        None => vec![f64::INFINITY; problem.measurements.len()],
+    }
+}
+
+/// A robust standard deviation of the whitened residuals from the median squared norm.
+fn robust_scale(norms: &[f64]) -> f64 {
+    let mut squares: Vec<f64> = norms.iter().map(|r| r * r).collect();
+    squares.sort_by(f64::total_cmp);
+    let median = squares.get(squares.len() / 2).copied().unwrap_or(1.0);
+    (median / CHI2_2_MEDIAN).sqrt().max(1e-12)
+}
