@@ -81,7 +81,10 @@ fn main() {
         let down = refined.limbs.iter().filter(|l| l.weight < 1.0).count();
         println!("limbs {} down-weighted {}", refined.limbs.len(), down);
         for p in refined.photos.iter().take(3) {
-            println!("  {} rms {:.3} px worst {:.3} px", p.image, p.rms_px, p.worst_px);
+            println!(
+                "  {} rms {:.3} px worst {:.3} px",
+                p.image, p.rms_px, p.worst_px
+            );
         }
     }
 }

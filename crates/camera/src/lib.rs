@@ -7,17 +7,20 @@
 //!   corner spacing of that photo.
 //! - [`calibrate`]: OpenCV's calibration, automatic rejection of bad views, per-view residuals,
 //!   and the full covariance of the intrinsics (from our own Jacobians at OpenCV's solution).
+//! - [`pose`]: a board's pose from its corners and a calibrated camera (`solvePnP`).
 //! - [`yaml`]: an OpenCV FileStorage YAML that OpenCV programs read.
 
 pub mod calibrate;
 pub mod detect;
+pub mod pose;
 pub mod run;
 pub mod yaml;
 
 use std::path::{Path, PathBuf};
 
 pub use calibrate::{calibrate, Calibration, CalibrationOptions, ViewResult};
-pub use detect::{detect_all, BoardSpec, Detection, DetectionOutcome};
+pub use detect::{detect_all, detect_one, BoardSpec, Detection, DetectionOutcome};
+pub use pose::{board_pose, BoardPose};
 pub use run::{run, CameraRun, UncertaintySummary};
 
 /// Extensions of the photos read from a folder (case ignored).

@@ -136,7 +136,11 @@ pub fn run_command(args: &Args) -> Result<Outcome> {
 }
 
 /// Detects the boards (with a progress bar) and calibrates; the file content and the run.
-pub fn calibrate(folder: &Path, board: &BoardSpec, rational: bool) -> Result<(CameraFile, CameraRun)> {
+pub fn calibrate(
+    folder: &Path,
+    board: &BoardSpec,
+    rational: bool,
+) -> Result<(CameraFile, CameraRun)> {
     let count = legcal_camera::list_images(folder)?.0.len();
     let bar = ProgressBar::new(count as u64).with_style(
         ProgressStyle::with_template("detecting boards {bar:30} {pos}/{len} photos {elapsed}")

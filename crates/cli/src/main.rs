@@ -6,6 +6,7 @@
 mod camera_cmd;
 mod identify_cmd;
 mod legs_cmd;
+mod run_cmd;
 mod simulate_cmd;
 mod synth_cmd;
 
@@ -22,6 +23,12 @@ struct Cli {
 }
 
 const SAMPLE_SESSION: &str = "\
+Everything, on the sample and on your own dataset:
+
+  legcal run
+  legcal run DATASET --out DIR
+  legcal run DATASET --out DIR --camera DIR/camera.json   (reuse a camera calibration)
+
 Calibrating the camera once:
 
   legcal camera DATASET/camera --config DATASET/i4.toml --out DATASET/camera.json
@@ -40,6 +47,9 @@ Exit codes: 0 ok; 1 finished but a quality gate failed; 2 error.";
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Everything: camera, limb edges, the four steps, the refinement, validation and
+    /// report.html (calib-data/sample when no dataset is named).
+    Run(run_cmd::Args),
     /// Calibrate the camera's intrinsics from a folder of checkerboard photos (camera.json).
     Camera(camera_cmd::Args),
     /// Identify the seven I4 parameters from bar axes (axes.json) with the paper's four steps.
@@ -61,6 +71,7 @@ pub enum Outcome {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Run(args) => run_cmd::run(&args),
         Command::Camera(args) => camera_cmd::run_command(&args),
         Command::Identify(args) => identify_cmd::run(&args),
         Command::Legs(args) => legs_cmd::run(&args),

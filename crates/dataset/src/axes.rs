@@ -356,7 +356,9 @@ impl AxesFile {
                 }
                 let limbs = match &bar.limbs {
                     None => None,
-                    Some(limbs) => Some(check_limbs(limbs).map_err(|why| bad(format!("{name}: {why}")))?),
+                    Some(limbs) => {
+                        Some(check_limbs(limbs).map_err(|why| bad(format!("{name}: {why}")))?)
+                    }
                 };
                 bars.push(BarObservation {
                     leg,
@@ -488,8 +490,17 @@ mod tests {
 
         let cases = [
             (text.replace("[0.6, 0.0, 0.8]", "[0.6, 0.0, 0.9]"), "length"),
-            (text.replace("[[1e-8, 0, 0], [0, 1e-8, 0], [0, 0, 1e-8]],\n         \"ends\": [[0.1", "[[-1e-8, 0, 0], [0, 1e-8, 0], [0, 0, 1e-8]],\n         \"ends\": [[0.1"), "positive semi-definite"),
-            (text.replace("\"rms_px\": 0.06", "\"rms_px\": NaN"), "non-finite"),
+            (
+                text.replace(
+                    "[[1e-8, 0, 0], [0, 1e-8, 0], [0, 0, 1e-8]],\n         \"ends\": [[0.1",
+                    "[[-1e-8, 0, 0], [0, 1e-8, 0], [0, 0, 1e-8]],\n         \"ends\": [[0.1",
+                ),
+                "positive semi-definite",
+            ),
+            (
+                text.replace("\"rms_px\": 0.06", "\"rms_px\": NaN"),
+                "non-finite",
+            ),
         ];
         for (bad, expected) in cases {
             let message = check_str(&bad, None).unwrap_err().to_string();

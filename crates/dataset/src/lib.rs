@@ -15,6 +15,7 @@ pub mod config;
 pub mod legs_csv;
 pub mod output;
 pub mod params_file;
+pub mod straightness_csv;
 pub mod truth;
 
 use std::fmt;

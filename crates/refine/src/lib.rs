@@ -234,6 +234,9 @@ struct Measurement {
     crb_whitening: Matrix2<f64>,
 }
 
+/// Predicted limb-plane normals of each bar of a photo, by (leg, side).
+type PredictedLimbs = BTreeMap<(usize, Side), [Vector3<f64>; 2]>;
+
 /// The problem: measurements, photos' encoders, starting rotation and options.
 struct Problem<'a> {
     photos: Vec<(&'a Photo, Vec<usize>)>,
@@ -263,7 +266,7 @@ impl Problem<'_> {
     /// The predicted limb lines of one photo's bars, as normals in the calibrated camera's
     /// normalized coordinates scaled so that `n·(x, y, 1)` is the signed distance towards the
     /// bar (normalized units). `None` where the kinematics have no solution.
-    fn predict(&self, full: &[f64], photo: &Photo) -> Option<BTreeMap<(usize, Side), [Vector3<f64>; 2]>> {
+    fn predict(&self, full: &[f64], photo: &Photo) -> Option<PredictedLimbs> {
         let params = Self::params(full);
         let pose = direct(&params, &photo.q).ok()?;
         let cam_from_base = self.cam_from_base(full);
@@ -273,8 +276,15 @@ impl Problem<'_> {
         let bias = full[BIAS] / f;
         let mut out = BTreeMap::new();
         for bar in &photo.bars {
-            let axis = bar_axis(&params, &self.options.legs, &photo.q, &pose, bar.leg, bar.side)
-                .transformed(&cam_from_base);
+            let axis = bar_axis(
+                &params,
+                &self.options.legs,
+                &photo.q,
+                &pose,
+                bar.leg,
+                bar.side,
+            )
+            .transformed(&cam_from_base);
             let normals = limb_plane_normals(&axis.point, &axis.dir, radius)?;
             out.insert(
                 (bar.leg, bar.side),
@@ -360,7 +370,8 @@ fn whitening_of(covariance: &Matrix2<f64>) -> Option<Matrix2<f64>> {
 pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refined, RefineError> {
     let mut full0 = [0.0; FULL];
     full0[..7].copy_from_slice(&start.params.to_array());
-    full0[TRANSLATION..TRANSLATION + 3].copy_from_slice(start.cam_from_base.translation.vector.as_slice());
+    full0[TRANSLATION..TRANSLATION + 3]
+        .copy_from_slice(start.cam_from_base.translation.vector.as_slice());
     let f = options.focal_px;
     let mut problem = Problem {
         photos: Vec::new(),
@@ -404,8 +415,7 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
                 });
                 let n = limb.n_points.max(2) as f64;
                 let sigma2 = options.crb_sigma_px.powi(2);
-                let crb_covariance =
-                    Matrix2::new(4.0, -2.0, -2.0, 4.0) * (sigma2 / n);
+                let crb_covariance = Matrix2::new(4.0, -2.0, -2.0, 4.0) * (sigma2 / n);
                 let (Some(whitening), Some(crb_whitening)) =
                     (whitening_of(&covariance), whitening_of(&crb_covariance))
                 else {
@@ -484,7 +494,13 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         let scale = robust_scale(&norms);
         let next: Vec<f64> = norms
             .iter()
-            .map(|&rho| if rho <= k * scale { 1.0 } else { k * scale / rho })
+            .map(|&rho| {
+                if rho <= k * scale {
+                    1.0
+                } else {
+                    k * scale / rho
+                }
+            })
             .collect();
         let change = next
             .iter()
@@ -518,7 +534,9 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
     let residuals = problem
         .residuals(&full, &weights, false)
         .unwrap_or_else(|| DVector::zeros(0));
-    let chi2: f64 = residuals.rows(0, limb_rows.min(residuals.len())).norm_squared();
+    let chi2: f64 = residuals
+        .rows(0, limb_rows.min(residuals.len()))
+        .norm_squared();
     let dof = (limb_rows as f64 - active.len() as f64).max(1.0);
     let variance_factor = chi2 / dof;
     let information = |j: &DMatrix<f64>, factor: f64| {
@@ -528,8 +546,13 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
     };
     let invert = |info: &DMatrix<f64>| -> Result<DMatrix<f64>, RefineError> {
         // Scale to unit diagonal before inverting: the unknowns span many orders of magnitude.
-        let d = DVector::from_iterator(info.nrows(), info.diagonal().iter().map(|v| 1.0 / v.max(1e-300).sqrt()));
-        let scaled = DMatrix::from_fn(info.nrows(), info.ncols(), |a, b| info[(a, b)] * d[a] * d[b]);
+        let d = DVector::from_iterator(
+            info.nrows(),
+            info.diagonal().iter().map(|v| 1.0 / v.max(1e-300).sqrt()),
+        );
+        let scaled = DMatrix::from_fn(info.nrows(), info.ncols(), |a, b| {
+            info[(a, b)] * d[a] * d[b]
+        });
         let svd = scaled.clone().svd(true, true);
         if svd.singular_values.min() < 1e-13 * svd.singular_values.max() {
             let k = svd.singular_values.imin();
@@ -545,13 +568,19 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         let inverse = scaled.try_inverse().ok_or_else(|| RefineError::Singular {
             which: "the unknowns".to_string(),
         })?;
-        Ok(DMatrix::from_fn(info.nrows(), info.ncols(), |a, b| inverse[(a, b)] * d[a] * d[b]))
+        Ok(DMatrix::from_fn(info.nrows(), info.ncols(), |a, b| {
+            inverse[(a, b)] * d[a] * d[b]
+        }))
     };
     let covariance = invert(&information(&j, variance_factor))?;
     let crb_covariance = invert(&information(&j_crb, 1.0))?;
     // The bound with the nuisance unknowns held: the kinematics and pose columns only.
     let core: Vec<usize> = (0..active.len()).filter(|&k| active[k] < RADIUS).collect();
-    let crb_core = invert(&information(&j_crb, 1.0).select_rows(&core).select_columns(&core))?;
+    let crb_core = invert(
+        &information(&j_crb, 1.0)
+            .select_rows(&core)
+            .select_columns(&core),
+    )?;
 
     let unknowns: Vec<Unknown> = active
         .iter()
@@ -561,7 +590,10 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
             value: full[i],
             std: covariance[(k, k)].sqrt(),
             crb: crb_covariance[(k, k)].sqrt(),
-            crb_nuisance_held: core.iter().position(|&c| c == k).map(|c| crb_core[(c, c)].sqrt()),
+            crb_nuisance_held: core
+                .iter()
+                .position(|&c| c == k)
+                .map(|c| crb_core[(c, c)].sqrt()),
         })
         .collect();
     let seven = |values: &dyn Fn(usize) -> f64| Params::from_array(std::array::from_fn(values));

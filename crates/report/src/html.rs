@@ -1,0 +1,401 @@
+//! `report.html`: one self-contained page (inline CSS and SVG, no scripts) with the parameter
+//! table, the nuisance unknowns, the treatments of the intrinsics, residual plots, the photos
+//! worst first with links to their overlays, the validation tables, timings, gates and
+//! warnings.
+
+use std::fmt::Write;
+
+use crate::validate::{DisplacementTable, Straightness};
+
+/// One parameter (m).
+#[derive(Clone, Debug)]
+pub struct ParamRow {
+    pub name: String,
+    pub prior: f64,
+    pub four_step: f64,
+    pub refined: f64,
+    pub std: f64,
+    pub crb: f64,
+    pub crb_nuisance_held: f64,
+    pub truth: Option<f64>,
+}
+
+/// The refinement under one treatment of the intrinsics.
+#[derive(Clone, Debug)]
+pub struct ModeResult {
+    /// Estimate and std of the focal scale, when estimated.
+    pub focal_scale: Option<(f64, f64)>,
+    pub params: [f64; 7],
+    pub std: [f64; 7],
+}
+
+#[derive(Clone, Debug)]
+pub struct ModeRow {
+    pub mode: String,
+    /// `None` when that refinement failed.
+    pub result: Option<ModeResult>,
+}
+
+/// One photo's limb residuals.
+#[derive(Clone, Debug)]
+pub struct PhotoRow {
+    pub image: String,
+    pub limbs: usize,
+    pub rms_px: f64,
+    pub worst_px: f64,
+    pub downweighted: usize,
+    /// Relative link to its overlay.
+    pub overlay: Option<String>,
+}
+
+/// Everything the page shows.
+#[derive(Clone, Debug)]
+pub struct ReportInput {
+    pub dataset: String,
+    pub command_line: String,
+    pub camera: Vec<(String, String)>,
+    pub params: Vec<ParamRow>,
+    pub nuisance: Vec<(String, String)>,
+    pub variance_factor: f64,
+    pub intrinsics_modes: Vec<ModeRow>,
+    pub chosen_mode: String,
+    /// The board calibration's relative focal std.
+    pub focal_prior_std: f64,
+    /// Worst first.
+    pub photos: Vec<PhotoRow>,
+    pub limb_residuals_px: Vec<f64>,
+    pub downweighted: Vec<String>,
+    pub excluded: Vec<String>,
+    pub displacements: Option<DisplacementTable>,
+    pub plate_sightings: usize,
+    pub straightness: Vec<Option<Straightness>>,
+    pub stages: Vec<(String, f64)>,
+    pub failed_gates: Vec<String>,
+    pub warnings: Vec<String>,
+}
+
+const PARAM_NAMES: [&str; 7] = ["H", "q02", "q03", "q04", "S", "D", "L"];
+
+fn escape(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// A histogram of `values` as an SVG (px on the x axis).
+fn histogram_svg(values: &[f64], label: &str) -> String {
+    let (width, height, margin) = (560.0, 200.0, 30.0);
+    if values.is_empty() {
+        return String::new();
+    }
+    let mut sorted: Vec<f64> = values.iter().map(|v| v.abs()).collect();
+    sorted.sort_by(f64::total_cmp);
+    let limit = sorted[(sorted.len() * 99 / 100).min(sorted.len() - 1)].max(1e-3);
+    let bins = 41usize;
+    let mut counts = vec![0usize; bins];
+    for v in values {
+        let k = ((v / limit + 1.0) / 2.0 * bins as f64).floor();
+        let k = (k.max(0.0) as usize).min(bins - 1);
+        counts[k] += 1;
+    }
+    let peak = *counts.iter().max().unwrap_or(&1) as f64;
+    let bar_w = (width - 2.0 * margin) / bins as f64;
+    let mut svg = format!(
+        r#"<svg width="{width}" height="{height}" xmlns="http://www.w3.org/2000/svg"><rect width="100%" height="100%" fill="white"/>"#
+    );
+    for (k, c) in counts.iter().enumerate() {
+        let h = (height - 2.0 * margin) * *c as f64 / peak;
+        let _ = write!(
+            svg,
+            r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#4a78b5"/>"##,
+            margin + k as f64 * bar_w,
+            height - margin - h,
+            bar_w * 0.9,
+            h
+        );
+    }
+    let _ = write!(
+        svg,
+        r#"<text x="{margin}" y="{:.0}" font-size="11">−{limit:.3}</text><text x="{:.0}" y="{:.0}" font-size="11" text-anchor="middle">0 ({label})</text><text x="{:.0}" y="{:.0}" font-size="11" text-anchor="end">+{limit:.3}</text></svg>"#,
+        height - 10.0,
+        width / 2.0,
+        height - 10.0,
+        width - margin,
+        height - 10.0
+    );
+    svg
+}
+
+/// Horizontal bars of per-photo RMS (px), worst first.
+fn photo_bars_svg(photos: &[PhotoRow]) -> String {
+    let row_h = 14.0;
+    let (width, margin) = (560.0, 130.0);
+    let height = row_h * photos.len() as f64 + 20.0;
+    let peak = photos.iter().map(|p| p.rms_px).fold(1e-6, f64::max);
+    let mut svg = format!(
+        r#"<svg width="{width}" height="{height}" xmlns="http://www.w3.org/2000/svg"><rect width="100%" height="100%" fill="white"/>"#
+    );
+    for (i, p) in photos.iter().enumerate() {
+        let y = 5.0 + i as f64 * row_h;
+        let w = (width - margin - 60.0) * p.rms_px / peak;
+        let _ = write!(
+            svg,
+            r##"<text x="{:.0}" y="{:.1}" font-size="10" text-anchor="end">{}</text><rect x="{margin}" y="{:.1}" width="{w:.1}" height="{:.1}" fill="{}"/><text x="{:.1}" y="{:.1}" font-size="10">{:.3}</text>"##,
+            margin - 4.0,
+            y + 10.0,
+            escape(&p.image),
+            y + 2.0,
+            row_h - 4.0,
+            if p.downweighted > 0 {
+                "#c0504d"
+            } else {
+                "#4a78b5"
+            },
+            margin + w + 4.0,
+            y + 10.0,
+            p.rms_px
+        );
+    }
+    svg.push_str("</svg>");
+    svg
+}
+
+/// The page.
+pub fn render(input: &ReportInput) -> String {
+    let mut page = String::new();
+    let _ = write!(
+        page,
+        r#"<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>legcal report: {}</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}}table{{border-collapse:collapse;margin:0.5em 0 1.5em}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right;font-variant-numeric:tabular-nums}}th{{background:#f0f0f0}}td:first-child{{text-align:left}}.bad{{color:#b00}}.ok{{color:#070}}code{{background:#f4f4f4;padding:1px 4px}}</style></head><body>
+<h1>I4 calibration: {}</h1><p><code>{}</code></p>"#,
+        escape(&input.dataset),
+        escape(&input.dataset),
+        escape(&input.command_line)
+    );
+    if input.failed_gates.is_empty() {
+        page.push_str(r#"<p class="ok">All quality gates passed.</p>"#);
+    } else {
+        page.push_str(r#"<p class="bad">Quality gates failed:</p><ul>"#);
+        for g in &input.failed_gates {
+            let _ = write!(page, r#"<li class="bad">{}</li>"#, escape(g));
+        }
+        page.push_str("</ul>");
+    }
+
+    // Parameters.
+    let with_truth = input.params.iter().all(|r| r.truth.is_some());
+    page.push_str("<h2>Parameters</h2><p>Values in m; standard deviations, Cramér–Rao bounds (edge points of 0.1 px) and errors in mm. The bound is given with the nuisance unknowns (edge bias, effective radius, intrinsics) estimated and held; a refined error many times the bound is information left unused.</p><table><tr><th>param</th><th>a priori</th><th>four steps</th><th>refined</th><th>std</th><th>CRB</th><th>CRB, nuisance held</th>");
+    if with_truth {
+        page.push_str("<th>truth</th><th>a-priori error</th><th>four-step error</th><th>refined error</th><th>refined error / std</th>");
+    }
+    page.push_str("</tr>");
+    for r in &input.params {
+        let _ = write!(
+            page,
+            "<tr><td>{}</td><td>{:.5}</td><td>{:.5}</td><td>{:.6}</td><td>{:.4}</td><td>{:.4}</td><td>{:.4}</td>",
+            r.name,
+            r.prior,
+            r.four_step,
+            r.refined,
+            r.std * 1e3,
+            r.crb * 1e3,
+            r.crb_nuisance_held * 1e3
+        );
+        if let Some(t) = r.truth {
+            let _ = write!(
+                page,
+                "<td>{t:.5}</td><td>{:.3}</td><td>{:.3}</td><td>{:.4}</td><td>{:.2}</td>",
+                (r.prior - t) * 1e3,
+                (r.four_step - t) * 1e3,
+                (r.refined - t) * 1e3,
+                (r.refined - t) / r.std
+            );
+        }
+        page.push_str("</tr>");
+    }
+    page.push_str(
+        "</table><h3>Nuisance unknowns</h3><table><tr><th>unknown</th><th>estimate ± std</th></tr>",
+    );
+    for (name, value) in &input.nuisance {
+        let _ = write!(
+            page,
+            "<tr><td>{}</td><td>{}</td></tr>",
+            escape(name),
+            escape(value)
+        );
+    }
+    let _ = write!(
+        page,
+        "</table><p>Limb residuals are {:.2}× the size their covariances predict (variance factor {:.3}); the standard deviations above include that factor.</p>",
+        input.variance_factor.sqrt(),
+        input.variance_factor
+    );
+
+    // Intrinsics.
+    let _ = write!(
+        page,
+        "<h2>The camera</h2><table>{}</table><h3>Treatments of the intrinsics in the refinement</h3><p>Chosen: <b>{}</b>. The board calibration gives the focal length to ±{:.2e} (relative).</p><table><tr><th>intrinsics</th><th>focal scale ± std</th>",
+        input
+            .camera
+            .iter()
+            .map(|(k, v)| format!("<tr><td>{}</td><td>{}</td></tr>", escape(k), escape(v)))
+            .collect::<String>(),
+        escape(&input.chosen_mode),
+        input.focal_prior_std
+    );
+    for name in PARAM_NAMES {
+        let _ = write!(page, "<th>{name} ± std (mm)</th>");
+    }
+    page.push_str("</tr>");
+    let mut free_focal_std = None;
+    for row in &input.intrinsics_modes {
+        let _ = write!(page, "<tr><td>{}</td>", escape(&row.mode));
+        match &row.result {
+            None => page.push_str(r#"<td colspan="8">did not converge</td>"#),
+            Some(r) => {
+                match r.focal_scale {
+                    Some((v, s)) => {
+                        let _ = write!(page, "<td>{v:+.2e} ± {s:.2e}</td>");
+                        if row.mode == "free" {
+                            free_focal_std = Some(s);
+                        }
+                    }
+                    None => page.push_str("<td>held</td>"),
+                }
+                for i in 0..7 {
+                    let _ = write!(page, "<td>{:.5} ± {:.4}</td>", r.params[i], r.std[i] * 1e3);
+                }
+            }
+        }
+        page.push_str("</tr>");
+    }
+    page.push_str("</table>");
+    if let Some(s) = free_focal_std {
+        let verdict = if s < input.focal_prior_std / 2.0 {
+            "so refining the intrinsics jointly with the kinematics helps: the leg photos pin the focal length down better than the board photos did"
+        } else if s < input.focal_prior_std * 2.0 {
+            "about as well as the board photos: refining them jointly adds little"
+        } else {
+            "less well than the board photos: the board calibration carries the focal length, refining it jointly does not help"
+        };
+        let _ = write!(
+            page,
+            "<p>From the leg photos alone the focal scale is determined to ±{s:.2e}, against ±{:.2e} from the boards: {verdict}.</p>",
+            input.focal_prior_std
+        );
+    }
+
+    // Residuals.
+    let _ = write!(
+        page,
+        "<h2>Limb residuals</h2><p>Signed distance of each measured limb end from the refined model's limb line (px), {} values.</p>{}<h3>Photos, worst first (RMS px; red: a limb down-weighted)</h3>{}",
+        input.limb_residuals_px.len(),
+        histogram_svg(&input.limb_residuals_px, "px"),
+        photo_bars_svg(&input.photos)
+    );
+    page.push_str("<table><tr><th>photo</th><th>limbs</th><th>RMS px</th><th>worst px</th><th>down-weighted</th><th>overlay</th></tr>");
+    for p in &input.photos {
+        let link = p.overlay.as_ref().map_or(String::new(), |o| {
+            format!(r#"<a href="{}">overlay</a>"#, escape(o))
+        });
+        let _ = write!(
+            page,
+            "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{:.3}</td><td>{}</td><td>{link}</td></tr>",
+            escape(&p.image),
+            p.limbs,
+            p.rms_px,
+            p.worst_px,
+            p.downweighted
+        );
+    }
+    page.push_str("</table>");
+    if !input.downweighted.is_empty() {
+        page.push_str("<h3>Limb lines down-weighted as outliers</h3><ul>");
+        for d in &input.downweighted {
+            let _ = write!(page, "<li>{}</li>", escape(d));
+        }
+        page.push_str("</ul>");
+    }
+    if !input.excluded.is_empty() {
+        let _ = write!(
+            page,
+            "<p>Photos excluded (no bar found): {}</p>",
+            escape(&input.excluded.join(", "))
+        );
+    }
+
+    // Validation.
+    page.push_str("<h2>Validation (paper, Tables 3 and 4)</h2>");
+    match &input.displacements {
+        Some(table) => {
+            let _ = write!(
+                page,
+                "<h3>Plate displacements</h3><p>The board on the plate, found in {} photos: the displacement of its origin between consecutive photos as measured, against the direct model's displacement of C<sub>a</sub>. Gap = model − measured (mm).</p><table><tr><th>parameters</th><th>RMS gap</th><th>largest gap</th></tr>",
+                input.plate_sightings
+            );
+            for (m, name) in table.models.iter().enumerate() {
+                let _ = write!(
+                    page,
+                    "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td></tr>",
+                    escape(name),
+                    table.rms_m[m] * 1e3,
+                    table.worst_m[m] * 1e3
+                );
+            }
+            page.push_str("</table><details><summary>every displacement</summary><table><tr><th>from</th><th>to</th><th>measured mm</th>");
+            for name in &table.models {
+                let _ = write!(page, "<th>{} gap</th>", escape(name));
+            }
+            page.push_str("</tr>");
+            for row in &table.rows {
+                let _ = write!(
+                    page,
+                    "<tr><td>{}</td><td>{}</td><td>{:.3}</td>",
+                    escape(&row.from),
+                    escape(&row.to),
+                    row.measured_m * 1e3
+                );
+                for g in &row.gaps_m {
+                    let _ = write!(page, "<td>{:.4}</td>", g * 1e3);
+                }
+                page.push_str("</tr>");
+            }
+            page.push_str("</table></details>");
+        }
+        None => page.push_str("<p>No plate displacement check: fewer than two photos show the plate board, or i4.toml has no [plate_board].</p>"),
+    }
+    if input.straightness.is_empty() {
+        page.push_str("<p>No straightness check: the dataset has no straightness.csv.</p>");
+    } else {
+        page.push_str("<h3>Straightness of straightness.csv through the direct model</h3><table><tr><th>parameters</th><th>points</th><th>length mm</th><th>RMS deviation µm</th><th>largest µm</th></tr>");
+        for s in input.straightness.iter().flatten() {
+            let _ = write!(
+                page,
+                "<tr><td>{}</td><td>{}</td><td>{:.1}</td><td>{:.3}</td><td>{:.3}</td></tr>",
+                escape(&s.model),
+                s.points,
+                s.length_m * 1e3,
+                s.rms_m * 1e6,
+                s.worst_m * 1e6
+            );
+        }
+        page.push_str("</table>");
+    }
+
+    // Timings and warnings.
+    page.push_str("<h2>Stages</h2><table><tr><th>stage</th><th>s</th></tr>");
+    for (name, s) in &input.stages {
+        let _ = write!(page, "<tr><td>{}</td><td>{s:.1}</td></tr>", escape(name));
+    }
+    page.push_str("</table>");
+    if !input.warnings.is_empty() {
+        let _ = write!(page, "<h2>Warnings ({})</h2><ul>", input.warnings.len());
+        for w in &input.warnings {
+            let _ = write!(page, "<li>{}</li>", escape(w));
+        }
+        page.push_str("</ul>");
+    }
+    page.push_str("</body></html>\n");
+    page
+}

@@ -1,0 +1,220 @@
+//! The paper's validation checks (Renaud et al. 2004, section 5, Tables 3 and 4).
+//!
+//! Displacements. A board fixed to plate part a moves with `C_a` (the parts only translate), so
+//! between poses i and k its origin moves by `|C_a(q_k) − C_a(q_i)|` in the direct model
+//! (`legcal_model::direct`) and by `|o_k − o_i|` as measured (board origin in the camera frame,
+//! from its corners and the calibrated camera). The gap is model minus measured, for
+//! consecutive poses with a board found. Neither side needs the camera's pose in the base frame
+//! or where the board sits on the plate.
+//!
+//! Straightness. The encoder readings recorded while the plate followed a straight ruler,
+//! through the direct model, should give points on a line: the deviation from the best line
+//! (principal direction of the points) shows what the parameters get wrong.
+
+use legcal_model::{direct, Joints, Params};
+use nalgebra::{Matrix3, Point3, Vector3};
+use serde::Serialize;
+
+/// The plate board seen in one leg photo.
+#[derive(Clone, Debug)]
+pub struct PlateBoardSighting {
+    pub image: String,
+    pub q: Joints,
+    /// Board origin, camera frame (m).
+    pub origin_in_cam: Point3<f64>,
+    /// Reprojection RMS of the board's pose (px).
+    pub rms_px: f64,
+}
+
+/// One displacement: measured, and per parameter set the model's and the gap.
+#[derive(Clone, Debug, Serialize)]
+pub struct Displacement {
+    pub from: String,
+    pub to: String,
+    pub measured_m: f64,
+    /// Model minus measured, per parameter set (the order of [`DisplacementTable::models`]).
+    pub gaps_m: Vec<f64>,
+}
+
+/// The displacement check for several parameter sets.
+#[derive(Clone, Debug, Serialize)]
+pub struct DisplacementTable {
+    pub models: Vec<String>,
+    pub rows: Vec<Displacement>,
+    /// Per model: RMS and largest |gap| (m).
+    pub rms_m: Vec<f64>,
+    pub worst_m: Vec<f64>,
+}
+
+/// Gaps between measured and modelled displacements of consecutive sightings. Sightings whose
+/// pose the model cannot reach for some parameter set are left out of every row (so that all
+/// models are compared on the same displacements). `None` with fewer than two usable sightings.
+pub fn displacement_gaps(
+    sightings: &[PlateBoardSighting],
+    models: &[(&str, Params)],
+) -> Option<DisplacementTable> {
+    let usable: Vec<(&PlateBoardSighting, Vec<Point3<f64>>)> = sightings
+        .iter()
+        .filter_map(|s| {
+            let centres: Option<Vec<Point3<f64>>> = models
+                .iter()
+                .map(|(_, p)| direct(p, &s.q).ok().map(|pose| pose.c_a_in_base))
+                .collect();
+            centres.map(|c| (s, c))
+        })
+        .collect();
+    if usable.len() < 2 {
+        return None;
+    }
+    let rows: Vec<Displacement> = usable
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (&w[0], &w[1]);
+            let measured_m = (b.0.origin_in_cam - a.0.origin_in_cam).norm();
+            Displacement {
+                from: a.0.image.clone(),
+                to: b.0.image.clone(),
+                measured_m,
+                gaps_m: (0..models.len())
+                    .map(|m| (b.1[m] - a.1[m]).norm() - measured_m)
+                    .collect(),
+            }
+        })
+        .collect();
+    let n = rows.len() as f64;
+    let rms_m = (0..models.len())
+        .map(|m| (rows.iter().map(|r| r.gaps_m[m].powi(2)).sum::<f64>() / n).sqrt())
+        .collect();
+    let worst_m = (0..models.len())
+        .map(|m| rows.iter().map(|r| r.gaps_m[m].abs()).fold(0.0, f64::max))
+        .collect();
+    Some(DisplacementTable {
+        models: models.iter().map(|(name, _)| name.to_string()).collect(),
+        rows,
+        rms_m,
+        worst_m,
+    })
+}
+
+/// Straightness of a recorded line through the direct model.
+#[derive(Clone, Debug, Serialize)]
+pub struct Straightness {
+    pub model: String,
+    pub points: usize,
+    /// Length of the line covered (m).
+    pub length_m: f64,
+    /// RMS and largest distance of the points from their best line (m).
+    pub rms_m: f64,
+    pub worst_m: f64,
+}
+
+/// Straightness of `rows` (encoder readings) through each parameter set; a set that cannot
+/// reach some row gets `None`.
+pub fn straightness(rows: &[Joints], models: &[(&str, Params)]) -> Vec<Option<Straightness>> {
+    models
+        .iter()
+        .map(|(name, params)| {
+            let points: Option<Vec<Vector3<f64>>> = rows
+                .iter()
+                .map(|q| direct(params, q).ok().map(|p| p.c_a_in_base.coords))
+                .collect();
+            let points = points?;
+            if points.len() < 3 {
+                return None;
+            }
+            let n = points.len() as f64;
+            let mean = points.iter().sum::<Vector3<f64>>() / n;
+            let scatter = points.iter().fold(Matrix3::zeros(), |m, p| {
+                m + (p - mean) * (p - mean).transpose()
+            });
+            let eigen = scatter.symmetric_eigen();
+            let direction = eigen
+                .eigenvectors
+                .column(eigen.eigenvalues.imax())
+                .into_owned();
+            let along: Vec<f64> = points.iter().map(|p| (p - mean).dot(&direction)).collect();
+            let distances: Vec<f64> = points
+                .iter()
+                .zip(&along)
+                .map(|(p, t)| ((p - mean) - direction * *t).norm())
+                .collect();
+            let (low, high) = along
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), t| {
+                    (l.min(*t), h.max(*t))
+                });
+            Some(Straightness {
+                model: name.to_string(),
+                points: points.len(),
+                length_m: high - low,
+                rms_m: (distances.iter().map(|d| d * d).sum::<f64>() / n).sqrt(),
+                worst_m: distances.iter().fold(0.0, |m, d| m.max(*d)),
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use legcal_model::{inverse, Pose};
+
+    fn truth() -> Params {
+        Params::from_array([0.4985, 1.5675, 1.219, 2.7867, 0.1598, 0.1602, 1.0213])
+    }
+
+    fn joints_on_line(params: &Params, count: usize) -> Vec<Joints> {
+        (0..count)
+            .map(|i| {
+                let t = i as f64 / (count - 1) as f64;
+                let pose = Pose {
+                    c_a_in_base: Point3::new(0.9 + 0.3 * t, 0.35 + 0.1 * t, -0.75 + 0.1 * t),
+                    delta: 0.0,
+                };
+                inverse(params, &pose).unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_line_is_straight_through_the_true_parameters_only() {
+        let truth = truth();
+        let rows = joints_on_line(&truth, 11);
+        let mut wrong = truth;
+        wrong.q04 += 0.005;
+        let results = straightness(&rows, &[("truth", truth), ("wrong", wrong)]);
+        let (exact, off) = (results[0].as_ref().unwrap(), results[1].as_ref().unwrap());
+        assert!(exact.worst_m < 1e-12, "{exact:?}");
+        assert!((exact.length_m - 0.11f64.sqrt()).abs() < 1e-9);
+        // 5 mm on q04 bends this 0.33 m line by micrometres: straightness is a weak check.
+        assert!(off.worst_m > 1e-6, "{off:?}");
+    }
+
+    #[test]
+    fn displacement_gaps_vanish_for_the_true_parameters() {
+        let truth = truth();
+        let rows = joints_on_line(&truth, 5);
+        // A camera frame rotated and shifted; the board 3 cm off C_a.
+        let cam_from_base =
+            nalgebra::Isometry3::new(Vector3::new(0.1, 0.4, 0.9), Vector3::new(2.9, 0.1, -0.2));
+        let sightings: Vec<PlateBoardSighting> = rows
+            .iter()
+            .enumerate()
+            .map(|(i, q)| PlateBoardSighting {
+                image: format!("legs/{i:04}.png"),
+                q: *q,
+                origin_in_cam: cam_from_base
+                    * (direct(&truth, q).unwrap().c_a_in_base + Vector3::new(0.0, 0.03, -0.01)),
+                rms_px: 0.05,
+            })
+            .collect();
+        let mut wrong = truth;
+        wrong.h += 0.002;
+        wrong.s -= 0.002;
+        let table = displacement_gaps(&sightings, &[("truth", truth), ("wrong", wrong)]).unwrap();
+        assert_eq!(table.rows.len(), 4);
+        assert!(table.worst_m[0] < 1e-12, "{:?}", table.worst_m);
+        assert!(table.rms_m[1] > 1e-5, "{:?}", table.rms_m);
+    }
+}
