@@ -80,7 +80,14 @@ impl Preset {
             board_photos: 26,
             board_distance: (0.3, 0.65),
             board_tilt_deg: 35.0,
-            straightness: Some((Point3::new(-0.25, 0.34, -0.8), Vector3::x(), 0.5, 11)),
+            // Diagonal in x, y and z: a line along x_B alone moves every carriage alike and comes
+            // out straight through any parameters.
+            straightness: Some((
+                Point3::new(-0.25, 0.30, -0.85),
+                Vector3::new(1.0, 0.3, 0.2),
+                0.5,
+                11,
+            )),
         }
     }
 }
