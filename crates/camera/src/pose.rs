@@ -1,9 +1,12 @@
 //! A board's pose in the camera frame from its detected corners and a calibrated camera
 //! (OpenCV's iterative `solvePnP`: DLT/homography start, then Levenberg–Marquardt on the
-//! reprojection error with the camera's distortion), with the reprojection RMS.
+//! reprojection error with the camera's distortion), with the reprojection RMS and the
+//! covariance of the board origin: the translation block of `σ² (JᵀJ)⁻¹`, `J` the Jacobian of
+//! the corner residuals with respect to a left rotation increment and the translation,
+//! `σ² = Σr² / (2N − 6)`.
 
 use legcal_lens::Camera;
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 use opencv::core::{Mat, MatTraitConst, Point2f, Point3f, Vector};
 
 use crate::detect::{BoardSpec, Detection};
@@ -15,6 +18,56 @@ pub struct BoardPose {
     /// Board frame (`DATASET.md`) → camera frame.
     pub cam_from_board: Isometry3<f64>,
     pub rms_px: f64,
+    /// Covariance of the board origin in the camera frame (m²), from the corner residuals.
+    pub origin_covariance: Matrix3<f64>,
+}
+
+/// Corner residuals (px, x then y per corner) of a board pose.
+fn residuals(
+    camera: &Camera,
+    pose: &Isometry3<f64>,
+    object: &[nalgebra::Point3<f64>],
+    corners: &[nalgebra::Vector2<f64>],
+) -> Option<Vec<f64>> {
+    let mut r = Vec::with_capacity(2 * object.len());
+    for (x, observed) in object.iter().zip(corners) {
+        let p = camera.project(&(pose * x))?;
+        r.push(p.x - observed.x);
+        r.push(p.y - observed.y);
+    }
+    Some(r)
+}
+
+/// Covariance of the translation of `pose`, from numerical derivatives of the residuals.
+fn origin_covariance(
+    camera: &Camera,
+    pose: &Isometry3<f64>,
+    object: &[nalgebra::Point3<f64>],
+    corners: &[nalgebra::Vector2<f64>],
+) -> Option<Matrix3<f64>> {
+    let r0 = residuals(camera, pose, object, corners)?;
+    let m = r0.len();
+    let mut j = DMatrix::zeros(m, 6);
+    for k in 0..6 {
+        let h = 1e-7;
+        let perturbed = |sign: f64| {
+            let mut d = [0.0; 6];
+            d[k] = sign * h;
+            let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(d[0], d[1], d[2]));
+            Isometry3::from_parts(
+                Translation3::from(pose.translation.vector + Vector3::new(d[3], d[4], d[5])),
+                rotation * pose.rotation,
+            )
+        };
+        let plus = residuals(camera, &perturbed(1.0), object, corners)?;
+        let minus = residuals(camera, &perturbed(-1.0), object, corners)?;
+        for i in 0..m {
+            j[(i, k)] = (plus[i] - minus[i]) / (2.0 * h);
+        }
+    }
+    let sigma2 = r0.iter().map(|v| v * v).sum::<f64>() / (m as f64 - 6.0).max(1.0);
+    let covariance = (j.transpose() * &j).try_inverse()? * sigma2;
+    Some(covariance.fixed_view::<3, 3>(3, 3).into_owned())
 }
 
 /// The pose of `board` seen as `detection` by `camera`.
@@ -78,15 +131,18 @@ pub fn board_pose(
         Translation3::from(t),
         UnitQuaternion::from_scaled_axis(omega),
     );
-    let mut sum = 0.0;
-    for (x, observed) in object.iter().zip(&detection.corners) {
-        let d = camera
-            .project(&(cam_from_board * x))
-            .map_or(f64::INFINITY, |p| (p - observed).norm());
-        sum += d * d;
-    }
+    let unusable = || {
+        CameraError::Unusable(format!(
+            "{}: the board pose puts a corner outside the camera's model",
+            detection.image.display()
+        ))
+    };
+    let r = residuals(camera, &cam_from_board, &object, &detection.corners).ok_or_else(unusable)?;
+    let origin_covariance = origin_covariance(camera, &cam_from_board, &object, &detection.corners)
+        .ok_or_else(unusable)?;
     Ok(BoardPose {
         cam_from_board,
-        rms_px: (sum / object.len() as f64).sqrt(),
+        rms_px: (r.iter().map(|v| v * v).sum::<f64>() / object.len() as f64).sqrt(),
+        origin_covariance,
     })
 }

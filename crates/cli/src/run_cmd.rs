@@ -10,15 +10,18 @@ use indicatif::{ProgressBar, ProgressStyle};
 use legcal_camera::{board_pose, detect_one, BoardSpec, DetectionOutcome};
 use legcal_dataset::output::{check_writable, write_file, Overwrite};
 use legcal_dataset::{
-    legs_csv, matrix_of, straightness_csv, AxesFile, CameraFile, I4Config, ParamsFile, Photo,
-    ToolStamp, TruthFile,
+    isometry_of, legs_csv, matrix_of, straightness_csv, AxesFile, CameraFile, I4Config, ParamsFile,
+    Photo, ToolStamp, TruthFile,
 };
 use legcal_identify::{four_step_planned, plan};
 use legcal_model::{Params, PARAM_NAMES};
 use legcal_refine::{refine, Intrinsics, Options as RefineOptions, Refined, Start};
 use legcal_report::html::{self, ModeRow, ParamRow, PhotoRow, ReportInput};
-use legcal_report::validate::{displacement_gaps, straightness, PlateBoardSighting};
-use nalgebra::Point3;
+use legcal_report::validate::{
+    displacement_gaps, lateral_gaps, straightness, DisplacementTable, LateralTable,
+    PlateBoardSighting,
+};
+use nalgebra::{Isometry3, Point3};
 use rayon::prelude::*;
 use serde_json::json;
 
@@ -166,9 +169,11 @@ pub fn run(args: &Args) -> Result<Outcome> {
     };
     let truth = truth_path
         .as_deref()
-        .map(TruthFile::load)
-        .transpose()?
-        .map(|t| t.params);
+        .map(|path| -> Result<(Params, Option<Isometry3<f64>>)> {
+            let t = TruthFile::load(path)?;
+            Ok((t.params, isometry_of(&t.cam_from_base)))
+        })
+        .transpose()?;
     let board = match (&args.camera, &config.calibration_board) {
         (Some(_), _) => None,
         (None, Some(b)) => Some(BoardSpec {
@@ -276,14 +281,20 @@ pub fn run(args: &Args) -> Result<Outcome> {
     }
 
     // 5. Validation.
-    let mut models: Vec<(&str, Params)> = vec![
-        ("a priori", config.prior),
-        ("four steps", four.params),
-        ("refined", refined.params),
+    let prior_cam_from_base = config
+        .camera_prior
+        .as_ref()
+        .and_then(|c| c.cam_from_base())
+        .unwrap_or(four.cam_from_base);
+    let mut posed: Vec<(&str, Params, Isometry3<f64>)> = vec![
+        ("a priori", config.prior, prior_cam_from_base),
+        ("four steps", four.params, four.cam_from_base),
+        ("refined", refined.params, refined.cam_from_base),
     ];
-    if let Some(t) = truth {
-        models.push(("truth", t));
+    if let Some((params, Some(pose))) = truth {
+        posed.push(("truth", params, pose));
     }
+    let models: Vec<(&str, Params)> = posed.iter().map(|(n, p, _)| (*n, *p)).collect();
     let sightings = match &config.plate_board {
         Some(b) => stages.time("plate board", || {
             let spec = BoardSpec {
@@ -296,6 +307,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
         None => Vec::new(),
     };
     let displacements = displacement_gaps(&sightings, &models);
+    let lateral = lateral_gaps(&sightings, &posed);
     let straight = straightness_rows
         .as_deref()
         .map(|rows| straightness(rows, &models))
@@ -331,7 +343,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
                 "photos": refined.photos,
                 "downweighted": downweighted,
             },
-            "validation": {"displacements": displacements, "straightness": straight},
+            "validation": {"displacements": displacements, "across_line_of_sight": lateral, "straightness": straight},
             "stages_s": stages.0,
             "warnings": warnings,
             "failed_gates": gates,
@@ -348,7 +360,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
             std: refined.std.to_array()[i],
             crb: refined.crb.to_array()[i],
             crb_nuisance_held: refined.crb_nuisance_held.to_array()[i],
-            truth: truth.map(|t| t.to_array()[i]),
+            truth: truth.map(|t| t.0.to_array()[i]),
         })
         .collect();
     let mode_rows: Vec<ModeRow> = modes
@@ -399,6 +411,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
         downweighted: downweighted.clone(),
         excluded: measured.excluded.clone(),
         displacements: displacements.clone(),
+        lateral: lateral.clone(),
         plate_sightings: sightings.len(),
         straightness: straight.clone(),
         stages: stages.0.clone(),
@@ -415,7 +428,8 @@ pub fn run(args: &Args) -> Result<Outcome> {
             summary(
                 &param_rows,
                 &refined,
-                displacements.as_ref().map(|d| (&d.models, &d.rms_m))
+                displacements.as_ref(),
+                lateral.as_ref()
             )
         );
         println!(
@@ -495,6 +509,7 @@ fn plate_board_sightings(
                             q: photo.q,
                             origin_in_cam: pose.cam_from_board * Point3::origin(),
                             rms_px: pose.rms_px,
+                            origin_covariance: pose.origin_covariance,
                         })
                 }
                 _ => None,
@@ -576,7 +591,8 @@ fn camera_summary(file: &CameraFile) -> Vec<(String, String)> {
 fn summary(
     rows: &[ParamRow],
     refined: &Refined,
-    gaps: Option<(&Vec<String>, &Vec<f64>)>,
+    gaps: Option<&DisplacementTable>,
+    lateral: Option<&LateralTable>,
 ) -> String {
     let with_truth = rows.iter().all(|r| r.truth.is_some());
     let mut text = String::from("I4 parameters (m; std, bound and errors in mm)\n");
@@ -618,15 +634,30 @@ fn summary(
         refined.focal_scale,
         refined.variance_factor.sqrt()
     ));
-    if let Some((models, rms)) = gaps {
-        let parts: Vec<String> = models
+    if let Some(table) = gaps {
+        let parts: Vec<String> = table
+            .models
             .iter()
-            .zip(rms)
-            .map(|(m, r)| format!("{m} {:.3} mm", r * 1e3))
+            .zip(&table.rms_m)
+            .map(|(m, r)| format!("{m} {:.3}", r * 1e3))
             .collect();
         text.push_str(&format!(
-            "plate displacement gaps (RMS): {}\n",
-            parts.join(", ")
+            "plate displacement gaps, RMS mm: {} (the board's own noise: {:.3})\n",
+            parts.join(", "),
+            table.noise_rms_m * 1e3
+        ));
+    }
+    if let Some(table) = lateral {
+        let parts: Vec<String> = table
+            .models
+            .iter()
+            .zip(&table.rms_m)
+            .map(|(m, r)| format!("{m} {:.4}", r * 1e3))
+            .collect();
+        text.push_str(&format!(
+            "  across the line of sight, RMS mm: {} (the board's own noise: {:.4})\n",
+            parts.join(", "),
+            table.noise_rms_m * 1e3
         ));
     }
     text

@@ -26,7 +26,7 @@ pub use camera_file::CameraFile;
 pub use config::I4Config;
 pub use legs_csv::{LegRow, PoseSet};
 pub use params_file::{ParamsFile, ToolStamp};
-pub use truth::{matrix_of, TruthFile};
+pub use truth::{isometry_of, matrix_of, TruthFile};
 
 /// Something wrong with a dataset file; the variants name the file and the photo or line.
 #[derive(Debug, thiserror::Error)]

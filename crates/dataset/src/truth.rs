@@ -37,6 +37,18 @@ impl TruthFile {
     }
 }
 
+/// The rigid transform of a dataset 4×4 row-major matrix (its rotation block orthonormalised);
+/// `None` when the block is not a rotation (determinant not near 1) or a value is not finite.
+pub fn isometry_of(m: &[[f64; 4]; 4]) -> Option<Isometry3<f64>> {
+    let r = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
+    if !m.iter().flatten().all(|v| v.is_finite()) || (r.determinant() - 1.0).abs() > 1e-6 {
+        return None;
+    }
+    let rotation = nalgebra::UnitQuaternion::from_matrix(&r);
+    let t = nalgebra::Vector3::new(m[0][3], m[1][3], m[2][3]);
+    Some(Isometry3::from_parts(t.into(), rotation))
+}
+
 /// A rigid transform as the dataset's 4×4 row-major matrix.
 pub fn matrix_of(transform: &Isometry3<f64>) -> [[f64; 4]; 4] {
     let m = transform.to_homogeneous();

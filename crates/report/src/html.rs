@@ -5,7 +5,7 @@
 
 use std::fmt::Write;
 
-use crate::validate::{DisplacementTable, Straightness};
+use crate::validate::{DisplacementTable, LateralTable, Straightness};
 
 /// One parameter (m).
 #[derive(Clone, Debug)]
@@ -67,6 +67,7 @@ pub struct ReportInput {
     pub downweighted: Vec<String>,
     pub excluded: Vec<String>,
     pub displacements: Option<DisplacementTable>,
+    pub lateral: Option<LateralTable>,
     pub plate_sightings: usize,
     pub straightness: Vec<Option<Straightness>>,
     pub stages: Vec<(String, f64)>,
@@ -331,8 +332,9 @@ pub fn render(input: &ReportInput) -> String {
         Some(table) => {
             let _ = write!(
                 page,
-                "<h3>Plate displacements</h3><p>The board on the plate, found in {} photos: the displacement of its origin between consecutive photos as measured, against the direct model's displacement of C<sub>a</sub>. Gap = model − measured (mm).</p><table><tr><th>parameters</th><th>RMS gap</th><th>largest gap</th></tr>",
-                input.plate_sightings
+                "<h3>Plate displacements</h3><p>The board on the plate, found in {} photos: the displacement of its origin between consecutive photos as measured, against the direct model's displacement of C<sub>a</sub>. Gap = model − measured (mm). The board measurement's own noise (from its corner residuals) explains an RMS gap of {:.4} mm: no parameters can do better than that.</p><table><tr><th>parameters</th><th>RMS gap</th><th>largest gap</th></tr>",
+                input.plate_sightings,
+                table.noise_rms_m * 1e3
             );
             for (m, name) in table.models.iter().enumerate() {
                 let _ = write!(
@@ -343,7 +345,7 @@ pub fn render(input: &ReportInput) -> String {
                     table.worst_m[m] * 1e3
                 );
             }
-            page.push_str("</table><details><summary>every displacement</summary><table><tr><th>from</th><th>to</th><th>measured mm</th>");
+            page.push_str("</table><details><summary>every displacement</summary><table><tr><th>from</th><th>to</th><th>measured mm</th><th>± mm</th>");
             for name in &table.models {
                 let _ = write!(page, "<th>{} gap</th>", escape(name));
             }
@@ -351,10 +353,11 @@ pub fn render(input: &ReportInput) -> String {
             for row in &table.rows {
                 let _ = write!(
                     page,
-                    "<tr><td>{}</td><td>{}</td><td>{:.3}</td>",
+                    "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{:.4}</td>",
                     escape(&row.from),
                     escape(&row.to),
-                    row.measured_m * 1e3
+                    row.measured_m * 1e3,
+                    row.measured_std_m * 1e3
                 );
                 for g in &row.gaps_m {
                     let _ = write!(page, "<td>{:.4}</td>", g * 1e3);
@@ -362,6 +365,24 @@ pub fn render(input: &ReportInput) -> String {
                 page.push_str("</tr>");
             }
             page.push_str("</table></details>");
+            if let Some(lateral) = &input.lateral {
+                let _ = write!(
+                    page,
+                    "<h3>Plate displacements across the line of sight</h3><p>The board's depth is its weakest coordinate; across the line of sight it is measured far better. Each model's displacement, turned into the camera frame with its own camera pose, against the measured one; the gap is the part of the difference perpendicular to the viewing ray ({} displacements; the board's own noise explains {:.4} mm RMS).</p><table><tr><th>parameters</th><th>RMS gap mm</th><th>largest mm</th></tr>",
+                    lateral.displacements,
+                    lateral.noise_rms_m * 1e3
+                );
+                for (m, name) in lateral.models.iter().enumerate() {
+                    let _ = write!(
+                        page,
+                        "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td></tr>",
+                        escape(name),
+                        lateral.rms_m[m] * 1e3,
+                        lateral.worst_m[m] * 1e3
+                    );
+                }
+                page.push_str("</table>");
+            }
         }
         None => page.push_str("<p>No plate displacement check: fewer than two photos show the plate board, or i4.toml has no [plate_board].</p>"),
     }

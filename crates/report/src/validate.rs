@@ -12,7 +12,7 @@
 //! (principal direction of the points) shows what the parameters get wrong.
 
 use legcal_model::{direct, Joints, Params};
-use nalgebra::{Matrix3, Point3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use serde::Serialize;
 
 /// The plate board seen in one leg photo.
@@ -24,6 +24,8 @@ pub struct PlateBoardSighting {
     pub origin_in_cam: Point3<f64>,
     /// Reprojection RMS of the board's pose (px).
     pub rms_px: f64,
+    /// Covariance of `origin_in_cam` from the corner residuals (m²).
+    pub origin_covariance: Matrix3<f64>,
 }
 
 /// One displacement: measured, and per parameter set the model's and the gap.
@@ -32,6 +34,8 @@ pub struct Displacement {
     pub from: String,
     pub to: String,
     pub measured_m: f64,
+    /// Standard deviation of `measured_m` from the two board poses' covariances (m).
+    pub measured_std_m: f64,
     /// Model minus measured, per parameter set (the order of [`DisplacementTable::models`]).
     pub gaps_m: Vec<f64>,
 }
@@ -44,6 +48,8 @@ pub struct DisplacementTable {
     /// Per model: RMS and largest |gap| (m).
     pub rms_m: Vec<f64>,
     pub worst_m: Vec<f64>,
+    /// The RMS gap the board measurement's own noise explains (m): a model cannot do better.
+    pub noise_rms_m: f64,
 }
 
 /// Gaps between measured and modelled displacements of consecutive sightings. Sightings whose
@@ -70,11 +76,17 @@ pub fn displacement_gaps(
         .windows(2)
         .map(|w| {
             let (a, b) = (&w[0], &w[1]);
-            let measured_m = (b.0.origin_in_cam - a.0.origin_in_cam).norm();
+            let step = b.0.origin_in_cam - a.0.origin_in_cam;
+            let measured_m = step.norm();
+            let along = step / measured_m.max(1e-12);
+            let variance = (along.transpose()
+                * (a.0.origin_covariance + b.0.origin_covariance)
+                * along)[(0, 0)];
             Displacement {
                 from: a.0.image.clone(),
                 to: b.0.image.clone(),
                 measured_m,
+                measured_std_m: variance.max(0.0).sqrt(),
                 gaps_m: (0..models.len())
                     .map(|m| (b.1[m] - a.1[m]).norm() - measured_m)
                     .collect(),
@@ -88,11 +100,78 @@ pub fn displacement_gaps(
     let worst_m = (0..models.len())
         .map(|m| rows.iter().map(|r| r.gaps_m[m].abs()).fold(0.0, f64::max))
         .collect();
+    let noise_rms_m = (rows.iter().map(|r| r.measured_std_m.powi(2)).sum::<f64>() / n).sqrt();
     Some(DisplacementTable {
         models: models.iter().map(|(name, _)| name.to_string()).collect(),
         rows,
         rms_m,
         worst_m,
+        noise_rms_m,
+    })
+}
+
+/// The displacement check across the line of sight, for several parameter sets with their
+/// camera poses.
+#[derive(Clone, Debug, Serialize)]
+pub struct LateralTable {
+    pub models: Vec<String>,
+    pub displacements: usize,
+    /// Per model: RMS and largest norm of the gap across the line of sight (m).
+    pub rms_m: Vec<f64>,
+    pub worst_m: Vec<f64>,
+    /// What the board measurement's own noise explains (m).
+    pub noise_rms_m: f64,
+}
+
+/// The displacement vectors' gaps across the line of sight. The board's depth is its weakest
+/// coordinate (from its apparent size; ~0.7 mm here), its position across the line of sight
+/// ~50× better. With each parameter set's `cam_from_base`, the model's displacement of `C_a`
+/// turned into the camera frame is compared with the measured one, and the part of the
+/// difference perpendicular to the mean viewing ray of the two sightings is kept (a 2-vector;
+/// its norm is the gap). Same rows as [`displacement_gaps`].
+pub fn lateral_gaps(
+    sightings: &[PlateBoardSighting],
+    models: &[(&str, Params, Isometry3<f64>)],
+) -> Option<LateralTable> {
+    let usable: Vec<(&PlateBoardSighting, Vec<Point3<f64>>)> = sightings
+        .iter()
+        .filter_map(|s| {
+            let centres: Option<Vec<Point3<f64>>> = models
+                .iter()
+                .map(|(_, p, _)| direct(p, &s.q).ok().map(|pose| pose.c_a_in_base))
+                .collect();
+            centres.map(|c| (s, c))
+        })
+        .collect();
+    if usable.len() < 2 {
+        return None;
+    }
+    let mut gaps = vec![Vec::new(); models.len()];
+    let mut noise2 = 0.0;
+    for w in usable.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        let measured = b.0.origin_in_cam - a.0.origin_in_cam;
+        let ray = (a.0.origin_in_cam.coords + b.0.origin_in_cam.coords).normalize();
+        let across = Matrix3::identity() - ray * ray.transpose();
+        noise2 += (across * (a.0.origin_covariance + b.0.origin_covariance) * across).trace();
+        for (m, (_, _, cam_from_base)) in models.iter().enumerate() {
+            let model = cam_from_base.rotation * (b.1[m] - a.1[m]);
+            gaps[m].push((across * (model - measured)).norm());
+        }
+    }
+    let n = (usable.len() - 1) as f64;
+    Some(LateralTable {
+        models: models.iter().map(|(name, _, _)| name.to_string()).collect(),
+        displacements: usable.len() - 1,
+        rms_m: gaps
+            .iter()
+            .map(|g| (g.iter().map(|v| v * v).sum::<f64>() / n).sqrt())
+            .collect(),
+        worst_m: gaps
+            .iter()
+            .map(|g| g.iter().fold(0.0f64, |m, v| m.max(*v)))
+            .collect(),
+        noise_rms_m: (noise2 / n).sqrt(),
     })
 }
 
@@ -207,6 +286,7 @@ mod tests {
                 origin_in_cam: cam_from_base
                     * (direct(&truth, q).unwrap().c_a_in_base + Vector3::new(0.0, 0.03, -0.01)),
                 rms_px: 0.05,
+                origin_covariance: Matrix3::identity() * 1e-8,
             })
             .collect();
         let mut wrong = truth;
@@ -216,5 +296,23 @@ mod tests {
         assert_eq!(table.rows.len(), 4);
         assert!(table.worst_m[0] < 1e-12, "{:?}", table.worst_m);
         assert!(table.rms_m[1] > 1e-5, "{:?}", table.rms_m);
+        let lateral = lateral_gaps(
+            &sightings,
+            &[
+                ("truth", truth, cam_from_base),
+                ("wrong", wrong, cam_from_base),
+            ],
+        )
+        .unwrap();
+        assert!(
+            lateral.worst_m[0] < 1e-12 && lateral.rms_m[1] > 1e-6,
+            "{lateral:?}"
+        );
+        // 0.1 mm per axis and board: a displacement's std is √2 × 0.1 mm.
+        assert!(
+            (table.noise_rms_m - 2f64.sqrt() * 1e-4).abs() < 1e-12,
+            "{}",
+            table.noise_rms_m
+        );
     }
 }
