@@ -98,3 +98,133 @@ pub fn truth_camera(dataset: &std::path::Path) -> Result<legcal_lens::Camera, St
     )
     .map_err(|e| e.to_string())
 }
+
+/// How [`with_limb_lines`] turns true bar axes into measured limb lines.
+#[derive(Clone, Copy, Debug)]
+pub struct LimbSynthesis {
+    /// Focal length that turns normalized units into px.
+    pub focal_px: f64,
+    /// The radius the limbs are drawn with (the refinement's prior radius may differ).
+    pub radius_m: f64,
+    /// Every limb seen this far outside the true one (px).
+    pub edge_bias_px: f64,
+    /// `f_true = f·(1 + κ)`: the measured normalized coordinates are those of a camera whose
+    /// focal length is `1 + κ` times too small.
+    pub focal_scale: f64,
+    /// Principal point error (px).
+    pub principal_shift_px: [f64; 2],
+    /// Edge-point noise (px) and points per limb: the covariance given to each limb line.
+    pub noise_px: f64,
+    /// Whether the noise is drawn (else the lines are exact, with that covariance).
+    pub draw_noise: bool,
+    pub points: u64,
+    /// Half-length of the measured stretch along the bar, m, about the axis point nearest the
+    /// optical centre.
+    pub half_length_m: f64,
+}
+
+/// The photos with each bar's two limb lines added (`limbs`), from the bars' axes in the camera
+/// frame (taken as true), as the limb stage would measure them under `synthesis`, with a
+/// covariance consistent with the noise drawn. Bars whose limbs cannot be formed are dropped.
+pub fn with_limb_lines(
+    photos: &[legcal_dataset::Photo],
+    synthesis: &LimbSynthesis,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> Vec<legcal_dataset::Photo> {
+    use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+    use rand::Rng;
+    let f = synthesis.focal_px;
+    let (kappa, dx, dy) = (
+        synthesis.focal_scale,
+        synthesis.principal_shift_px[0] / f,
+        synthesis.principal_shift_px[1] / f,
+    );
+    let sigma2 = synthesis.noise_px.powi(2);
+    let n = synthesis.points as f64;
+    let end_covariance = Matrix2::new(4.0, -2.0, -2.0, 4.0) * (sigma2 / n);
+    let noise_factor = end_covariance.cholesky().map(|c| c.l());
+    photos
+        .iter()
+        .map(|photo| {
+            let mut photo = photo.clone();
+            photo.bars.retain_mut(|bar| {
+                let axis = bar.axis_in_cam;
+                let Some(normals) =
+                    legcal_model::limb_plane_normals(&axis.point, &axis.dir, synthesis.radius_m)
+                else {
+                    return false;
+                };
+                let x0 = axis.nearest_to_origin();
+                let limbs = normals.map(|normal| {
+                    // The limb line in the measured coordinates, pushed outwards by the bias.
+                    let mut m = Vector3::new(
+                        normal.x,
+                        normal.y,
+                        normal.z * (1.0 + kappa) - normal.x * dx - normal.y * dy,
+                    );
+                    m /= (m.x * m.x + m.y * m.y).sqrt();
+                    m.z += synthesis.edge_bias_px / f;
+                    // Ends: the axis stretch's end points seen in the measured coordinates,
+                    // projected on the line.
+                    let ends = [-1.0, 1.0].map(|s| {
+                        let p = x0 + axis.dir * (s * synthesis.half_length_m);
+                        let t = Vector2::new(p.x / p.z, p.y / p.z) * (1.0 + kappa)
+                            + Vector2::new(dx, dy);
+                        let g = m.x * t.x + m.y * t.y + m.z;
+                        t - Vector2::new(m.x, m.y) * g
+                    });
+                    // Noise: the two end distances, then the line through the moved ends.
+                    let line_through = |d: [f64; 2]| -> Vector3<f64> {
+                        let moved = [0, 1].map(|k| {
+                            let e = ends[k] + Vector2::new(m.x, m.y) * (d[k] / f);
+                            Vector3::new(e.x, e.y, 1.0)
+                        });
+                        let mut l = moved[0].cross(&moved[1]).normalize();
+                        if l.dot(&m) < 0.0 {
+                            l = -l;
+                        }
+                        l
+                    };
+                    let draw = match noise_factor {
+                        Some(l) if synthesis.draw_noise => {
+                            let z = Vector2::new(
+                                rng.sample::<f64, _>(rand_distr::StandardNormal),
+                                rng.sample::<f64, _>(rand_distr::StandardNormal),
+                            );
+                            let d = l * z;
+                            [d.x, d.y]
+                        }
+                        _ => [0.0, 0.0],
+                    };
+                    let measured = line_through(draw);
+                    // Covariance of the normal: first order in the two end distances.
+                    let h = 1e-4;
+                    let columns = [0, 1].map(|k| {
+                        let mut plus = draw;
+                        plus[k] += h;
+                        let mut minus = draw;
+                        minus[k] -= h;
+                        (line_through(plus) - line_through(minus)) / (2.0 * h)
+                    });
+                    let j = nalgebra::Matrix3x2::from_columns(&columns);
+                    let cov: Matrix3<f64> = j * end_covariance * j.transpose();
+                    let scale = (measured.x.powi(2) + measured.y.powi(2)).sqrt();
+                    let on_line = ends.map(|e| {
+                        let g = (measured.x * e.x + measured.y * e.y + measured.z) / scale;
+                        e - Vector2::new(measured.x, measured.y) * (g / scale)
+                    });
+                    legcal_dataset::LimbObservation {
+                        normal: measured,
+                        cov,
+                        ends: on_line,
+                        n_points: synthesis.points,
+                        rms_px: synthesis.noise_px,
+                    }
+                });
+                bar.limbs = Some(limbs);
+                true
+            });
+            photo
+        })
+        .collect()
+}

@@ -320,9 +320,14 @@ pub fn run(args: &Args) -> Result<Outcome> {
         .iter()
         .filter(|l| l.weight < 1.0)
         .map(|l| {
+            let what = if l.weight > 0.0 {
+                format!("weight {:.2}", l.weight)
+            } else {
+                "left out".to_string()
+            };
             format!(
-                "{} leg {} side {:+} limb {} ({:.1}σ, weight {:.2})",
-                l.image, l.leg, l.side, l.limb, l.normalized, l.weight
+                "{} leg {} side {:+} limb {} ({:.1}σ, {what})",
+                l.image, l.leg, l.side, l.limb, l.normalized
             )
         })
         .collect();

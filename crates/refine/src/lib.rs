@@ -16,7 +16,8 @@
 //! - residuals: for each measured limb line, the signed distances (px) of its two measured end
 //!   points from the predicted line, whitened by their covariance (from the limb line's 3×3
 //!   covariance); a prior residual per intrinsic unknown in [`Intrinsics::Prior`];
-//! - robust: Huber weights on each limb's whitened residual (iteratively reweighted);
+//! - robust: Huber weights on each limb's whitened residual (iteratively reweighted), and
+//!   limbs beyond 10 robust σ left out (weight 0);
 //! - uncertainty: the inverse information matrix, the limb part scaled by the a-posteriori
 //!   variance factor `χ²/(m − n)`; and the Cramér–Rao bound of the same problem for edge points
 //!   of a given noise (`crb_sigma_px`), with the nuisance unknowns free and held.
@@ -71,6 +72,10 @@ const STEPS: [f64; FULL] = [
     1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-7, 1e-7, 1e-7, 1e-6, 1e-6, 1e-6, 1e-6, 1e-3, 1e-6,
     1e-3, 1e-3,
 ];
+
+/// A limb whose whitened residual norm exceeds this many robust standard deviations is left
+/// out (weight 0): a wrong edge or a bar taken for another, not noise.
+const REJECT_SIGMAS: f64 = 10.0;
 
 /// Median of a χ² variable with 2 degrees of freedom (the squared norm of a limb's two
 /// whitened residuals): turns the median into a robust variance.
@@ -173,7 +178,7 @@ pub struct LimbResidual {
     pub ends_px: [f64; 2],
     /// Norm of the whitened residuals (units of the limb's own standard deviation).
     pub normalized: f64,
-    /// Huber weight (1 = not down-weighted).
+    /// Huber weight (1 = not down-weighted, 0 = left out as an outlier).
     pub weight: f64,
 }
 
@@ -497,8 +502,10 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
             .map(|&rho| {
                 if rho <= k * scale {
                     1.0
-                } else {
+                } else if rho <= REJECT_SIGMAS * scale {
                     k * scale / rho
+                } else {
+                    0.0
                 }
             })
             .collect();
@@ -537,7 +544,8 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
     let chi2: f64 = residuals
         .rows(0, limb_rows.min(residuals.len()))
         .norm_squared();
-    let dof = (limb_rows as f64 - active.len() as f64).max(1.0);
+    let kept = weights.iter().filter(|w| **w > 0.0).count();
+    let dof = (2.0 * kept as f64 - active.len() as f64).max(1.0);
     let variance_factor = chi2 / dof;
     let information = |j: &DMatrix<f64>, factor: f64| {
         let limbs = j.rows(0, limb_rows);

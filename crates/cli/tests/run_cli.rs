@@ -1,0 +1,98 @@
+//! `legcal run` on calib-data/sample: every refined parameter within 0.1 mm of truth (issue 6's
+//! acceptance), better than the four steps, the files and the report written, and nothing
+//! overwritten without --force.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
+
+mod common;
+
+use common::{legcal, text};
+
+/// Largest |refined − truth| accepted on the sample, per parameter (m).
+const REFINED_TOLERANCE_M: f64 = 1e-4;
+const NAMES: [&str; 7] = ["H", "q02", "q03", "q04", "S", "D", "L"];
+
+#[test]
+fn the_sample_is_calibrated_within_a_tenth_of_a_millimetre() {
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/../../calib-data/sample");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let out_str = out.to_str().unwrap();
+    let truth_path = format!("{sample}/truth.json");
+    let run = legcal(&["run", sample, "--out", out_str, "--truth", &truth_path]);
+    let (stdout, stderr) = (text(&run.stdout), text(&run.stderr));
+    assert_eq!(run.status.code(), Some(0), "{stdout}\n{stderr}");
+    assert!(
+        stdout.contains("four steps") && stdout.contains("refined err"),
+        "{stdout}"
+    );
+
+    let params: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("i4-params.json")).unwrap())
+            .unwrap();
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&truth_path).unwrap()).unwrap();
+    assert_eq!(params["method"], "refined");
+    let mut worst_refined = 0.0f64;
+    let mut worst_four = 0.0f64;
+    for name in NAMES {
+        let t = truth["params"][name].as_f64().unwrap();
+        let refined = params["params"][name].as_f64().unwrap() - t;
+        let four = params["residuals"]["four_step"]["params"][name]
+            .as_f64()
+            .unwrap()
+            - t;
+        let std = params["std"][name].as_f64().unwrap();
+        assert!(
+            refined.abs() <= REFINED_TOLERANCE_M,
+            "{name}: refined error {:.4} mm (four steps {:.3} mm), tolerance {} mm",
+            refined * 1e3,
+            four * 1e3,
+            REFINED_TOLERANCE_M * 1e3
+        );
+        assert!(std > 0.0 && std < REFINED_TOLERANCE_M, "{name}: std {std}");
+        worst_refined = worst_refined.max(refined.abs());
+        worst_four = worst_four.max(four.abs());
+    }
+    assert!(
+        worst_refined < worst_four,
+        "refined worst {worst_refined} m vs four steps {worst_four} m"
+    );
+    for file in ["camera.json", "camera.yml", "axes.json", "report.html"] {
+        assert!(out.join(file).is_file(), "{file} not written");
+    }
+    let report = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for part in [
+        "Parameters",
+        "Plate displacements",
+        "Straightness",
+        "overlays/legs_0001.jpg",
+    ] {
+        assert!(report.contains(part), "report.html lacks {part:?}");
+    }
+    assert!(out.join("overlays/legs_0001.jpg").is_file());
+
+    // Again without --force: refused before any work, naming the file.
+    let again = legcal(&["run", sample, "--out", out_str]);
+    let message = text(&again.stderr);
+    assert_eq!(again.status.code(), Some(2), "{message}");
+    assert!(
+        message.contains("--force") && message.contains("exists"),
+        "{message}"
+    );
+}
+
+#[test]
+fn a_dataset_without_legs_csv_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let set = dir.path().join("set");
+    std::fs::create_dir_all(&set).unwrap();
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/../../calib-data/sample");
+    std::fs::copy(format!("{sample}/i4.toml"), set.join("i4.toml")).unwrap();
+    let out = dir.path().join("out");
+    let run = legcal(&["run", set.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let message = text(&run.stderr);
+    assert_eq!(run.status.code(), Some(2), "{message}");
+    assert!(message.contains("legs.csv"), "{message}");
+    assert!(!out.join("i4-params.json").exists());
+}

@@ -1,0 +1,90 @@
+//! Aggregates `legcal run` results over rendered datasets: the four-step and refined errors
+//! against `truth.json`, and the refined error against the reported standard deviation.
+//!
+//! `run_monte_carlo DATASET...` (each with `truth.json` and the `out/` of `legcal run`); see
+//! `benches/run_monte_carlo.sh`. The four steps and the refinement are run again here from
+//! `out/axes.json` and `out/camera.json` as `legcal run` runs them (intrinsics with the board
+//! calibration as prior), so that a change to the refinement is measured without measuring the
+//! photos again.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // benchmark code: a failure should stop it loudly
+
+use std::path::PathBuf;
+
+use legcal_dataset::{legs_csv, AxesFile, CameraFile, I4Config, TruthFile};
+use legcal_identify::four_step;
+use legcal_model::PARAM_NAMES;
+use legcal_refine::{refine, Intrinsics, Options, Start};
+use legcal_tests::{errors, ErrorStats};
+
+fn main() {
+    let mut four = Vec::new();
+    let mut refined = Vec::new();
+    let mut normalized = Vec::new();
+    let mut crb = Vec::new();
+    let mut failed = Vec::new();
+    for dir in std::env::args().skip(1).map(PathBuf::from) {
+        let truth = TruthFile::load(&dir.join("truth.json")).unwrap();
+        let rows = legs_csv::load(&dir.join("legs.csv")).unwrap();
+        let axes_path = dir.join("out/axes.json");
+        let Ok(axes) = AxesFile::load(&axes_path) else {
+            failed.push(dir.display().to_string());
+            continue;
+        };
+        let (photos, _) = axes.check(&axes_path, Some(&rows)).unwrap();
+        let camera = CameraFile::load(&dir.join("out/camera.json")).unwrap();
+        let config = I4Config::load(&dir.join("i4.toml")).unwrap();
+        let Ok((four_step, _)) = four_step(&photos) else {
+            failed.push(dir.display().to_string());
+            continue;
+        };
+        let focal = (camera.fx * camera.fy).sqrt();
+        let intrinsics = Intrinsics::Prior {
+            focal_scale_std: (camera.std.fx + camera.std.fy) / 2.0 / focal,
+            cx_std_px: camera.std.cx,
+            cy_std_px: camera.std.cy,
+        };
+        let options = Options::new(config.legs.geometry(), focal, intrinsics);
+        let start = Start {
+            params: four_step.params,
+            cam_from_base: four_step.cam_from_base,
+        };
+        let Ok(result) = refine(&photos, &start, &options) else {
+            failed.push(dir.display().to_string());
+            continue;
+        };
+        let std = result.std.to_array();
+        let e = errors(&result.params, &truth.params);
+        four.push(errors(&four_step.params, &truth.params));
+        refined.push(e);
+        normalized.push(std::array::from_fn::<f64, 7, _>(|i| e[i] / std[i]));
+        crb.push(result.crb.to_array());
+        println!(
+            "{}: refined errors µm {:?}, variance factor {:.2}",
+            dir.display(),
+            e.map(|v| (v * 1e7).round() / 10.0),
+            result.variance_factor
+        );
+    }
+    let n = refined.len();
+    println!("\n{n} datasets ({} failed: {:?})", failed.len(), failed);
+    let four_stats = ErrorStats::of(&four);
+    let refined_stats = ErrorStats::of(&refined);
+    let mean_crb: [f64; 7] =
+        std::array::from_fn(|i| crb.iter().map(|c| c[i]).sum::<f64>() / n as f64);
+    println!("four steps:\n{}", four_stats.table_mm(None));
+    println!(
+        "refined:\n{}",
+        refined_stats.table_mm(Some(("mean CRB mm", &mean_crb)))
+    );
+    println!("param  refined RMS / four-step RMS   RMS(error/std)");
+    for i in 0..7 {
+        let z = (normalized.iter().map(|v| v[i] * v[i]).sum::<f64>() / n as f64).sqrt();
+        println!(
+            "{:<5} {:>14.4} {:>22.2}",
+            PARAM_NAMES[i],
+            refined_stats.rms[i] / four_stats.rms[i],
+            z
+        );
+    }
+}

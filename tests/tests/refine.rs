@@ -1,0 +1,138 @@
+//! The refinement on limb lines made from true axes: exact recovery of the parameters, the
+//! camera pose and every nuisance unknown from a perturbed start, and honest standard
+//! deviations under edge noise.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
+
+use legcal_model::{Params, PARAM_NAMES};
+use legcal_refine::{refine, Intrinsics, Options, Start};
+use legcal_synth::{generate, AxisNoise, Scenario};
+use legcal_tests::{errors, with_limb_lines, LimbSynthesis};
+use nalgebra::{Isometry3, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+const FOCAL_PX: f64 = 780.0;
+/// Largest parameter error from exact limb lines (m).
+const EXACT_TOLERANCE_M: f64 = 1e-8;
+/// Largest nuisance errors from exact limb lines: px, relative, m.
+const EXACT_BIAS_TOLERANCE_PX: f64 = 1e-5;
+const EXACT_SCALE_TOLERANCE: f64 = 1e-8;
+const EXACT_RADIUS_TOLERANCE_M: f64 = 1e-8;
+
+fn synthesis(draw_noise: bool) -> LimbSynthesis {
+    LimbSynthesis {
+        focal_px: FOCAL_PX,
+        radius_m: 0.0082,
+        edge_bias_px: 0.25,
+        focal_scale: 6e-4,
+        principal_shift_px: [0.8, -0.5],
+        noise_px: 0.1,
+        draw_noise,
+        points: 150,
+        half_length_m: 0.3,
+    }
+}
+
+fn perturbed(params: &Params, cam_from_base: &Isometry3<f64>) -> Start {
+    let mut p = params.to_array();
+    for (i, v) in p.iter_mut().enumerate() {
+        *v += 0.003 * if i % 2 == 0 { 1.0 } else { -1.0 };
+    }
+    Start {
+        params: Params::from_array(p),
+        cam_from_base: Isometry3::new(
+            Vector3::new(0.002, -0.003, 0.004),
+            Vector3::new(0.003, -0.002, 0.001),
+        ) * cam_from_base,
+    }
+}
+
+#[test]
+fn exact_limb_lines_give_back_parameters_pose_and_nuisance() {
+    let mut scenario = Scenario::paper_like();
+    scenario.noise = AxisNoise::NONE;
+    let set = generate(&scenario, 3).unwrap();
+    let made = synthesis(false);
+    let photos = with_limb_lines(&set.photos, &made, &mut ChaCha8Rng::seed_from_u64(1));
+    let mut options = Options::new(scenario.legs.clone(), FOCAL_PX, Intrinsics::Free);
+    options.huber_k = None;
+    let refined = refine(
+        &photos,
+        &perturbed(&scenario.truth, &set.cam_from_base),
+        &options,
+    )
+    .unwrap();
+    let e = errors(&refined.params, &scenario.truth);
+    for i in 0..7 {
+        assert!(
+            e[i].abs() <= EXACT_TOLERANCE_M,
+            "{}: error {:e} m ({:?})",
+            PARAM_NAMES[i],
+            e[i],
+            refined.report
+        );
+    }
+    let pose = refined.cam_from_base.inverse() * set.cam_from_base;
+    assert!(pose.translation.vector.norm() < EXACT_TOLERANCE_M && pose.rotation.angle() < 1e-8);
+    assert!(
+        (refined.edge_bias_px - made.edge_bias_px).abs() < EXACT_BIAS_TOLERANCE_PX,
+        "bias {}",
+        refined.edge_bias_px
+    );
+    assert!(
+        (refined.focal_scale - made.focal_scale).abs() < EXACT_SCALE_TOLERANCE,
+        "scale {}",
+        refined.focal_scale
+    );
+    assert!(
+        (refined.radius_m - made.radius_m).abs() < EXACT_RADIUS_TOLERANCE_M,
+        "radius {}",
+        refined.radius_m
+    );
+    for k in 0..2 {
+        assert!((refined.principal_shift_px[k] - made.principal_shift_px[k]).abs() < 1e-4);
+    }
+}
+
+/// Trials of the honesty check (fixed seeds: deterministic).
+const TRIALS: u64 = 40;
+/// Accepted range of RMS(error / reported std) per parameter: with 40 trials the RMS of 40
+/// unit normals has a sampling spread of about ±11 % (1σ); this is a ±3σ band.
+const Z_RMS_RANGE: (f64, f64) = (0.67, 1.33);
+
+#[test]
+fn the_reported_std_matches_the_scatter_under_edge_noise() {
+    let mut scenario = Scenario::paper_like();
+    scenario.noise = AxisNoise::NONE;
+    let set = generate(&scenario, 4).unwrap();
+    let options = Options::new(scenario.legs.clone(), FOCAL_PX, Intrinsics::Free);
+    let mut z2 = [0.0; 7];
+    for trial in 0..TRIALS {
+        let photos = with_limb_lines(
+            &set.photos,
+            &synthesis(true),
+            &mut ChaCha8Rng::seed_from_u64(100 + trial),
+        );
+        let refined = refine(
+            &photos,
+            &perturbed(&scenario.truth, &set.cam_from_base),
+            &options,
+        )
+        .unwrap();
+        let e = errors(&refined.params, &scenario.truth);
+        let std = refined.std.to_array();
+        for i in 0..7 {
+            z2[i] += (e[i] / std[i]).powi(2);
+        }
+    }
+    for i in 0..7 {
+        let z = (z2[i] / TRIALS as f64).sqrt();
+        println!("{}: RMS(error/std) {z:.3}", PARAM_NAMES[i]);
+        assert!(
+            (Z_RMS_RANGE.0..=Z_RMS_RANGE.1).contains(&z),
+            "{}: RMS(error/std) = {z:.2} over {TRIALS} trials, accepted {Z_RMS_RANGE:?}",
+            PARAM_NAMES[i]
+        );
+    }
+}
