@@ -27,14 +27,7 @@ fn main() {
     let focal = (camera.fx * camera.fy).sqrt();
     let modes = [
         ("fixed", Intrinsics::Fixed),
-        (
-            "prior",
-            Intrinsics::Prior {
-                focal_scale_std: (camera.std.fx + camera.std.fy) / 2.0 / focal,
-                cx_std_px: camera.std.cx,
-                cy_std_px: camera.std.cy,
-            },
-        ),
+        ("prior", Intrinsics::prior_from(&camera).unwrap()),
         ("free", Intrinsics::Free),
     ];
     let e4 = errors(&four.params, &truth.params);

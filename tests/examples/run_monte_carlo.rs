@@ -39,11 +39,8 @@ fn main() {
             continue;
         };
         let focal = (camera.fx * camera.fy).sqrt();
-        let intrinsics = Intrinsics::Prior {
-            focal_scale_std: (camera.std.fx + camera.std.fy) / 2.0 / focal,
-            cx_std_px: camera.std.cx,
-            cy_std_px: camera.std.cy,
-        };
+        let intrinsics = Intrinsics::prior_from(&camera).unwrap();
+
         let options = Options::new(config.legs.geometry(), focal, intrinsics);
         let start = Start {
             params: four_step.params,

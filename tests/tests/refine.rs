@@ -136,3 +136,61 @@ fn the_reported_std_matches_the_scatter_under_edge_noise() {
         );
     }
 }
+
+/// Largest parameter error from exact limb lines when the intrinsics carry a prior, m. The
+/// estimate is the compromise of the prior (focal scale ±6.4e-4) and the limbs (±~1e-4 at
+/// 0.1 px per point): it is pulled ~2 % of the way back towards the calibration's focal length,
+/// which moves L by ~6 µm.
+const PRIOR_TOLERANCE_M: f64 = 1e-5;
+/// Largest relative error of the focal scale in that case.
+const PRIOR_SCALE_RELATIVE_TOLERANCE: f64 = 0.05;
+
+#[test]
+fn a_prior_on_the_intrinsics_is_sharpened_by_the_leg_photos() {
+    let mut scenario = Scenario::paper_like();
+    scenario.noise = AxisNoise::NONE;
+    let set = generate(&scenario, 3).unwrap();
+    let made = synthesis(false);
+    let photos = with_limb_lines(&set.photos, &made, &mut ChaCha8Rng::seed_from_u64(1));
+    // A pinhole calibration 0.5 px uncertain in fx, fy, cx, cy; its distortion known.
+    let camera =
+        legcal_lens::Camera::new(1024, 768, FOCAL_PX, FOCAL_PX, 511.5, 383.5, &[0.0; 5]).unwrap();
+    let mut covariance = nalgebra::DMatrix::zeros(9, 9);
+    for i in 0..9 {
+        covariance[(i, i)] = if i < 4 { 0.25 } else { 1e-10 };
+    }
+    let mut options = Options::new(
+        scenario.legs.clone(),
+        FOCAL_PX,
+        Intrinsics::Prior { camera, covariance },
+    );
+    options.huber_k = None;
+    let refined = refine(
+        &photos,
+        &perturbed(&scenario.truth, &set.cam_from_base),
+        &options,
+    )
+    .unwrap();
+    let e = errors(&refined.params, &scenario.truth);
+    for i in 0..7 {
+        assert!(
+            e[i].abs() <= PRIOR_TOLERANCE_M,
+            "{}: error {:e} m",
+            PARAM_NAMES[i],
+            e[i]
+        );
+    }
+    let prior_std = 0.5 / FOCAL_PX;
+    let std = refined.focal_scale_std.unwrap();
+    assert!(
+        (refined.focal_scale - made.focal_scale).abs()
+            < PRIOR_SCALE_RELATIVE_TOLERANCE * made.focal_scale,
+        "focal scale {} vs {}",
+        refined.focal_scale,
+        made.focal_scale
+    );
+    assert!(
+        std < prior_std / 2.0,
+        "focal scale std {std:e} vs prior {prior_std:e}"
+    );
+}

@@ -237,14 +237,12 @@ pub fn run(args: &Args) -> Result<Outcome> {
 
     // 4. Refinement: the chosen treatment of the intrinsics, and the other two for the report.
     let focal_px = (camera.fx * camera.fy).sqrt();
-    let prior_intrinsics = Intrinsics::Prior {
-        focal_scale_std: (camera_file.std.fx + camera_file.std.fy) / 2.0 / focal_px,
-        cx_std_px: camera_file.std.cx,
-        cy_std_px: camera_file.std.cy,
-    };
+    let prior_intrinsics = Intrinsics::prior_from(&camera_file)
+        .context("the camera calibration cannot serve as the refinement's prior")?;
+
     let intrinsics_of = |mode: IntrinsicsMode| match mode {
         IntrinsicsMode::Fixed => Intrinsics::Fixed,
-        IntrinsicsMode::Prior => prior_intrinsics,
+        IntrinsicsMode::Prior => prior_intrinsics.clone(),
         IntrinsicsMode::Free => Intrinsics::Free,
     };
     let start = Start {
@@ -340,7 +338,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
         residuals: json!({
             "four_step": {"params": four.params, "report": four.report},
             "refinement": {
-                "intrinsics": intrinsics_of(args.intrinsics),
+                "intrinsics": intrinsics_of(args.intrinsics).name(),
                 "unknowns": refined.unknowns,
                 "crb_sigma_px": 0.1,
                 "variance_factor": refined.variance_factor,
@@ -372,13 +370,10 @@ pub fn run(args: &Args) -> Result<Outcome> {
         .iter()
         .map(|(mode, r)| ModeRow {
             mode: format!("{mode:?}").to_lowercase(),
-            result: r.as_ref().map(|r| {
-                let focal = r.unknowns.iter().find(|u| u.name == "focal_scale");
-                html::ModeResult {
-                    focal_scale: focal.map(|u| (u.value, u.std)),
-                    params: r.params.to_array(),
-                    std: r.std.to_array(),
-                }
+            result: r.as_ref().map(|r| html::ModeResult {
+                focal_scale: r.focal_scale_std.map(|std| (r.focal_scale, std)),
+                params: r.params.to_array(),
+                std: r.std.to_array(),
             }),
         })
         .collect();

@@ -19,7 +19,7 @@
 //! - robust: Huber weights on each limb's whitened residual (iteratively reweighted), and
 //!   limbs beyond 10 robust σ left out (weight 0);
 //! - uncertainty: the inverse information matrix, the limb part scaled by the a-posteriori
-//!   variance factor `χ²/(m − n)`; and the Cramér–Rao bound of the same problem for edge points
+//!   variance factor `χ²/(m − n)` when it exceeds 1; and the Cramér–Rao bound of the same problem for edge points
 //!   of a given noise (`crb_sigma_px`), with the nuisance unknowns free and held.
 //!
 //! The encoders are metric and exact, so the scale comes from the mechanism: a wrong width
@@ -38,7 +38,7 @@ use nalgebra::{Vector2, Vector3};
 use serde::Serialize;
 
 /// The unknowns, in the order of the full vector.
-pub const UNKNOWN_NAMES: [&str; 18] = [
+pub const UNKNOWN_NAMES: [&str; FULL] = [
     "H",
     "q02",
     "q03",
@@ -57,6 +57,18 @@ pub const UNKNOWN_NAMES: [&str; 18] = [
     "focal_scale",
     "cx_shift_px",
     "cy_shift_px",
+    "camera_mode_1",
+    "camera_mode_2",
+    "camera_mode_3",
+    "camera_mode_4",
+    "camera_mode_5",
+    "camera_mode_6",
+    "camera_mode_7",
+    "camera_mode_8",
+    "camera_mode_9",
+    "camera_mode_10",
+    "camera_mode_11",
+    "camera_mode_12",
 ];
 const ROTATION: usize = 7;
 const TRANSLATION: usize = 10;
@@ -65,12 +77,16 @@ const BIAS: usize = 14;
 const SCALE: usize = 15;
 const CX: usize = 16;
 const CY: usize = 17;
-const FULL: usize = 18;
+/// The first of the intrinsics' principal modes ([`Intrinsics::Prior`]).
+const MODES: usize = 18;
+/// At most this many intrinsics (fx, fy, cx, cy and 8 distortion coefficients).
+pub const MAX_MODES: usize = 12;
+const FULL: usize = MODES + MAX_MODES;
 
 /// Central-difference steps of the numerical Jacobian, per unknown (m, rad, px, unitless).
 const STEPS: [f64; FULL] = [
     1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-7, 1e-7, 1e-7, 1e-6, 1e-6, 1e-6, 1e-6, 1e-3, 1e-6,
-    1e-3, 1e-3,
+    1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3,
 ];
 
 /// A limb whose whitened residual norm exceeds this many robust standard deviations is left
@@ -82,22 +98,64 @@ const REJECT_SIGMAS: f64 = 10.0;
 const CHI2_2_MEDIAN: f64 = 1.386_294_361;
 
 /// How the refinement treats the camera's intrinsics.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Debug)]
 pub enum Intrinsics {
     /// Held at the calibration's values; the parameters' standard deviations leave the
     /// camera's own uncertainty out.
     Fixed,
-    /// Focal scale and principal point estimated with the calibration as a prior (standard
-    /// deviations: relative, px, px): the camera's uncertainty propagates into the parameters,
-    /// and the leg photos may sharpen it.
+    /// Every intrinsic estimated with the board calibration as a Gaussian prior (`camera` and
+    /// the covariance of its `Camera::params()`): the camera's uncertainty, distortion
+    /// included, propagates into the parameters, and the leg photos may sharpen it. The
+    /// unknowns are the prior's principal modes (`δθ = V Λ^½ z`, `z ~ N(0, I)`), acting on the
+    /// measured end points through `∂x/∂θ` of the undistortion.
     Prior {
-        focal_scale_std: f64,
-        cx_std_px: f64,
-        cy_std_px: f64,
+        camera: legcal_lens::Camera,
+        covariance: DMatrix<f64>,
     },
-    /// Focal scale and principal point estimated from the leg photos alone.
+    /// Focal scale and principal point estimated from the leg photos alone (distortion held).
     Free,
+}
+
+impl Intrinsics {
+    /// The board calibration of `camera.json` as the prior: its full covariance, or the
+    /// standard deviations when the file has none (a file from another tool).
+    pub fn prior_from(file: &legcal_dataset::CameraFile) -> Result<Intrinsics, RefineError> {
+        let camera = file
+            .camera()
+            .map_err(|e| RefineError::IntrinsicsCovariance {
+                reason: e.to_string(),
+            })?;
+        let n = camera.params().len();
+        let covariance = match &file.covariance {
+            Some(rows) if rows.len() == n && rows.iter().all(|r| r.len() == n) => {
+                DMatrix::from_fn(n, n, |r, c| rows[r][c])
+            }
+            Some(rows) => {
+                return Err(RefineError::IntrinsicsCovariance {
+                    reason: format!(
+                        "camera.json's covariance has {} rows for {n} intrinsics",
+                        rows.len()
+                    ),
+                })
+            }
+            None => {
+                let mut std = vec![file.std.fx, file.std.fy, file.std.cx, file.std.cy];
+                std.extend(file.std.dist.iter().copied());
+                std.resize(n, 0.0);
+                DMatrix::from_diagonal(&DVector::from_iterator(n, std.iter().map(|s| s * s)))
+            }
+        };
+        Ok(Intrinsics::Prior { camera, covariance })
+    }
+
+    /// `fixed`, `prior` or `free`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Intrinsics::Fixed => "fixed",
+            Intrinsics::Prior { .. } => "prior",
+            Intrinsics::Free => "free",
+        }
+    }
 }
 
 /// What to estimate and how.
@@ -142,6 +200,8 @@ pub enum RefineError {
     NoPose { reason: String },
     #[error("the information matrix is singular: {which} cannot be told apart from the rest with these photos")]
     Singular { which: String },
+    #[error("the intrinsics' covariance is unusable ({reason}); refine with the intrinsics held or free")]
+    IntrinsicsCovariance { reason: String },
     #[error("the refinement did not converge ({termination})")]
     NotConverged { termination: String },
 }
@@ -202,6 +262,8 @@ pub struct Refined {
     pub radius_m: f64,
     pub edge_bias_px: f64,
     pub focal_scale: f64,
+    /// Its standard deviation (`None` when the intrinsics are held).
+    pub focal_scale_std: Option<f64>,
     pub principal_shift_px: [f64; 2],
     /// Every estimated unknown (names as [`UNKNOWN_NAMES`]).
     pub unknowns: Vec<Unknown>,
@@ -233,6 +295,8 @@ struct Measurement {
     predicted_index: usize,
     /// The measured end points, homogeneous normalized coordinates.
     ends: [Vector3<f64>; 2],
+    /// How each end point moves per unit of each principal mode of the intrinsics.
+    end_modes: [Vec<Vector2<f64>>; 2],
     /// `L⁻¹` with `L Lᵀ` the covariance of the two end distances (px²).
     whitening: Matrix2<f64>,
     /// The same for the Cramér–Rao bound's edge-point noise.
@@ -248,6 +312,8 @@ struct Problem<'a> {
     measurements: Vec<Measurement>,
     rotation0: UnitQuaternion<f64>,
     options: &'a Options,
+    /// Principal modes of the intrinsics' prior in use.
+    modes: usize,
 }
 
 impl Problem<'_> {
@@ -314,26 +380,22 @@ impl Problem<'_> {
             for &i in indices {
                 let m = &self.measurements[i];
                 let n = predicted.get(&(m.leg, m.side))?[m.predicted_index];
-                out[i] = m.ends.map(|e| f * n.dot(&e));
+                out[i] = [0, 1].map(|k| {
+                    let mut e = m.ends[k];
+                    for (z, shift) in full[MODES..MODES + self.modes].iter().zip(&m.end_modes[k]) {
+                        e.x += z * shift.x;
+                        e.y += z * shift.y;
+                    }
+                    f * n.dot(&e)
+                });
             }
         }
         Some(out)
     }
 
-    /// Prior residuals of the intrinsic unknowns.
+    /// Prior residuals of the intrinsic unknowns (the principal modes are standard normal).
     fn priors(&self, full: &[f64]) -> Vec<f64> {
-        match self.options.intrinsics {
-            Intrinsics::Prior {
-                focal_scale_std,
-                cx_std_px,
-                cy_std_px,
-            } => vec![
-                full[SCALE] / focal_scale_std,
-                full[CX] / cx_std_px,
-                full[CY] / cy_std_px,
-            ],
-            Intrinsics::Fixed | Intrinsics::Free => Vec::new(),
-        }
+        full[MODES..MODES + self.modes].to_vec()
     }
 
     /// Whitened, weighted residuals, then the priors.
@@ -352,7 +414,7 @@ impl Problem<'_> {
 }
 
 /// The estimated unknowns' indices in the full vector.
-fn active_unknowns(options: &Options) -> Vec<usize> {
+fn active_unknowns(options: &Options, modes: usize) -> Vec<usize> {
     let mut active: Vec<usize> = (0..RADIUS).collect();
     if options.estimate_radius {
         active.push(RADIUS);
@@ -360,8 +422,10 @@ fn active_unknowns(options: &Options) -> Vec<usize> {
     if options.estimate_edge_bias {
         active.push(BIAS);
     }
-    if options.intrinsics != Intrinsics::Fixed {
-        active.extend([SCALE, CX, CY]);
+    match options.intrinsics {
+        Intrinsics::Fixed => {}
+        Intrinsics::Prior { .. } => active.extend(MODES..MODES + modes),
+        Intrinsics::Free => active.extend([SCALE, CX, CY]),
     }
     active
 }
@@ -378,11 +442,16 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
     full0[TRANSLATION..TRANSLATION + 3]
         .copy_from_slice(start.cam_from_base.translation.vector.as_slice());
     let f = options.focal_px;
+    let modes_of_prior = match &options.intrinsics {
+        Intrinsics::Prior { camera, covariance } => Some(principal_modes(camera, covariance)?),
+        Intrinsics::Fixed | Intrinsics::Free => None,
+    };
     let mut problem = Problem {
         photos: Vec::new(),
         measurements: Vec::new(),
         rotation0: start.cam_from_base.rotation,
         options,
+        modes: modes_of_prior.as_ref().map_or(0, |m| m.ncols()),
     };
     // Measurements, associated with the predicted normal nearest to each at the start.
     let mut photos_left_out = Vec::new();
@@ -414,6 +483,16 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
                     1
                 };
                 let ends = limb.ends.map(|e| Vector3::new(e.x, e.y, 1.0));
+                let end_modes = match (&options.intrinsics, &modes_of_prior) {
+                    (Intrinsics::Prior { camera, .. }, Some(modes)) => {
+                        let shifts = |e: &Vector2<f64>| end_point_modes(camera, modes, e);
+                        match (shifts(&limb.ends[0]), shifts(&limb.ends[1])) {
+                            (Some(a), Some(b)) => [a, b],
+                            _ => continue,
+                        }
+                    }
+                    _ => [Vec::new(), Vec::new()],
+                };
                 let scale2 = limb.normal.x.powi(2) + limb.normal.y.powi(2);
                 let covariance = Matrix2::from_fn(|a, b| {
                     f * f * (ends[a].transpose() * limb.cov * ends[b])[(0, 0)] / scale2
@@ -434,6 +513,7 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
                     limb: k,
                     predicted_index,
                     ends,
+                    end_modes,
                     whitening,
                     crb_whitening,
                 });
@@ -451,7 +531,7 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         }
         return Err(RefineError::NoLimbLines);
     }
-    let active = active_unknowns(options);
+    let active = active_unknowns(options, problem.modes);
     if problem.measurements.len() * 2 < 2 * active.len() {
         return Err(RefineError::TooFewLimbs {
             limbs: problem.measurements.len(),
@@ -580,7 +660,9 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
             inverse[(a, b)] * d[a] * d[b]
         }))
     };
-    let covariance = invert(&information(&j, variance_factor))?;
+    // Never tighter than the limb covariances themselves say (a factor below 1 is luck, or
+    // covariances that overstate the noise).
+    let covariance = invert(&information(&j, variance_factor.max(1.0)))?;
     let crb_covariance = invert(&information(&j_crb, 1.0))?;
     // The bound with the nuisance unknowns held: the kinematics and pose columns only.
     let core: Vec<usize> = (0..active.len()).filter(|&k| active[k] < RADIUS).collect();
@@ -642,13 +724,40 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         })
         .collect();
     per_photo.sort_by(|a, b| b.rms_px.total_cmp(&a.rms_px));
+    // The focal scale and principal point shift, with the focal scale's std.
+    let position = |i: usize| active.iter().position(|&a| a == i);
+    let (focal_scale, focal_scale_std, principal_shift_px) =
+        match (&options.intrinsics, &modes_of_prior) {
+            (Intrinsics::Prior { camera, .. }, Some(modes)) => {
+                let z = DVector::from_column_slice(&full[MODES..MODES + problem.modes]);
+                let change = modes * &z;
+                let a = (modes.row(0) / camera.fx + modes.row(1) / camera.fy) * 0.5;
+                let block: Vec<usize> = (0..problem.modes)
+                    .filter_map(|m| position(MODES + m))
+                    .collect();
+                let cov_z = covariance.select_rows(&block).select_columns(&block);
+                let variance = (&a * cov_z * a.transpose())[(0, 0)];
+                (
+                    (change[0] / camera.fx + change[1] / camera.fy) / 2.0,
+                    Some(variance.max(0.0).sqrt()),
+                    [change[2], change[3]],
+                )
+            }
+            (Intrinsics::Free, _) => (
+                full[SCALE],
+                position(SCALE).map(|k| covariance[(k, k)].sqrt()),
+                [full[CX], full[CY]],
+            ),
+            _ => (0.0, None, [0.0, 0.0]),
+        };
     Ok(Refined {
         params: Problem::params(&full),
         cam_from_base: problem.cam_from_base(&full),
         radius_m: options.legs.bar_radius + full[RADIUS],
         edge_bias_px: full[BIAS],
-        focal_scale: full[SCALE],
-        principal_shift_px: [full[CX], full[CY]],
+        focal_scale,
+        focal_scale_std,
+        principal_shift_px,
         unknowns,
         std,
         crb,
@@ -660,6 +769,72 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         report,
         covariance,
     })
+}
+
+/// `V Λ^½` of the intrinsics' covariance (columns: the principal modes, largest first, those
+/// with a positive variance only): `δθ = V Λ^½ z` with `z ~ N(0, I)`.
+fn principal_modes(
+    camera: &legcal_lens::Camera,
+    covariance: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, RefineError> {
+    let n = camera.params().len();
+    if covariance.nrows() != n || covariance.ncols() != n || n > MAX_MODES {
+        return Err(RefineError::IntrinsicsCovariance {
+            reason: format!(
+                "{}×{} for {n} intrinsics",
+                covariance.nrows(),
+                covariance.ncols()
+            ),
+        });
+    }
+    if !covariance.iter().all(|v| v.is_finite()) {
+        return Err(RefineError::IntrinsicsCovariance {
+            reason: "a value is not finite".to_string(),
+        });
+    }
+    let symmetric = (covariance + covariance.transpose()) * 0.5;
+    let eigen = symmetric.symmetric_eigen();
+    let largest = eigen.eigenvalues.max();
+    let mut order: Vec<usize> = (0..n)
+        .filter(|&k| eigen.eigenvalues[k] > 1e-15 * largest.max(0.0))
+        .collect();
+    order.sort_by(|&a, &b| eigen.eigenvalues[b].total_cmp(&eigen.eigenvalues[a]));
+    let columns: Vec<DVector<f64>> = order
+        .iter()
+        .map(|&k| eigen.eigenvectors.column(k) * eigen.eigenvalues[k].sqrt())
+        .collect();
+    if columns.is_empty() {
+        return Ok(DMatrix::zeros(n, 0));
+    }
+    Ok(DMatrix::from_columns(&columns))
+}
+
+/// How the undistorted end point `x` (normalized) moves per unit of each principal mode: the
+/// pixel it came from is held and the intrinsics change (`∂x/∂θ · V Λ^½`, central differences).
+fn end_point_modes(
+    camera: &legcal_lens::Camera,
+    modes: &DMatrix<f64>,
+    x: &Vector2<f64>,
+) -> Option<Vec<Vector2<f64>>> {
+    let pixel = camera.project(&nalgebra::Point3::new(x.x, x.y, 1.0))?;
+    let theta = camera.params();
+    let at = |mode: usize, h: f64| -> Option<Vector2<f64>> {
+        let shifted: Vec<f64> = theta
+            .iter()
+            .enumerate()
+            .map(|(i, t)| t + h * modes[(i, mode)])
+            .collect();
+        camera
+            .with_params(&shifted)
+            .ok()?
+            .undistort_normalized(pixel)
+    };
+    (0..modes.ncols())
+        .map(|mode| {
+            let h = 1e-3;
+            Some((at(mode, h)? - at(mode, -h)?) / (2.0 * h))
+        })
+        .collect()
 }
 
 /// Each limb's whitened residual norm (unweighted).
