@@ -646,6 +646,20 @@ fn summary(
             parts.join(", "),
             table.noise_rms_m * 1e3
         ));
+        let against_truth: Vec<String> = ["four steps", "refined"]
+            .iter()
+            .filter_map(|m| {
+                table.between(m, "truth").map(|(rms, worst)| {
+                    format!("{m} {:.4} (largest {:.4})", rms * 1e3, worst * 1e3)
+                })
+            })
+            .collect();
+        if !against_truth.is_empty() {
+            text.push_str(&format!(
+                "  the models' displacements against the truth's, RMS mm: {}\n",
+                against_truth.join(", ")
+            ));
+        }
     }
     if let Some(table) = lateral {
         let parts: Vec<String> = table

@@ -345,7 +345,18 @@ pub fn render(input: &ReportInput) -> String {
                     table.worst_m[m] * 1e3
                 );
             }
-            page.push_str("</table><details><summary>every displacement</summary><table><tr><th>from</th><th>to</th><th>measured mm</th><th>± mm</th>");
+            page.push_str("</table>");
+            for model in ["a priori", "four steps", "refined"] {
+                if let Some((rms, worst)) = table.between(model, "truth") {
+                    let _ = write!(
+                        page,
+                        "<p>{model}: displacements differ from the true parameters' by {:.4} mm RMS (largest {:.4} mm), the board's noise left out.</p>",
+                        rms * 1e3,
+                        worst * 1e3
+                    );
+                }
+            }
+            page.push_str("<details><summary>every displacement</summary><table><tr><th>from</th><th>to</th><th>measured mm</th><th>± mm</th>");
             for name in &table.models {
                 let _ = write!(page, "<th>{} gap</th>", escape(name));
             }

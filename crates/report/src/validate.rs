@@ -52,6 +52,25 @@ pub struct DisplacementTable {
     pub noise_rms_m: f64,
 }
 
+impl DisplacementTable {
+    /// RMS and largest difference between two models' displacements (m), e.g. a model against
+    /// the ground truth of a synthetic set: the measurement's noise cancels.
+    pub fn between(&self, model: &str, reference: &str) -> Option<(f64, f64)> {
+        let a = self.models.iter().position(|m| m == model)?;
+        let b = self.models.iter().position(|m| m == reference)?;
+        let differences: Vec<f64> = self
+            .rows
+            .iter()
+            .map(|r| r.gaps_m[a] - r.gaps_m[b])
+            .collect();
+        let n = differences.len().max(1) as f64;
+        Some((
+            (differences.iter().map(|d| d * d).sum::<f64>() / n).sqrt(),
+            differences.iter().fold(0.0f64, |m, d| m.max(d.abs())),
+        ))
+    }
+}
+
 /// Gaps between measured and modelled displacements of consecutive sightings. Sightings whose
 /// pose the model cannot reach for some parameter set are left out of every row (so that all
 /// models are compared on the same displacements). `None` with fewer than two usable sightings.
@@ -296,6 +315,8 @@ mod tests {
         assert_eq!(table.rows.len(), 4);
         assert!(table.worst_m[0] < 1e-12, "{:?}", table.worst_m);
         assert!(table.rms_m[1] > 1e-5, "{:?}", table.rms_m);
+        let (rms, worst) = table.between("wrong", "truth").unwrap();
+        assert!((rms - table.rms_m[1]).abs() < 1e-12 && worst >= rms);
         let lateral = lateral_gaps(
             &sightings,
             &[
