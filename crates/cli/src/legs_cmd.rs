@@ -56,7 +56,8 @@ pub fn run(args: &Args) -> Result<Outcome> {
         )
     })?;
     let overlays = args.overlays.as_deref().map(|dir| (dir, "png"));
-    let measured = measure_dataset(&args.dataset, &config, &rows, &camera, overlays)?;
+    let prior = prior_of(&args.dataset, &config)?;
+    let measured = measure_dataset(&args.dataset, &prior, &rows, &camera, overlays)?;
     for warning in &measured.warnings {
         eprintln!("warning: {warning}");
     }
@@ -89,15 +90,8 @@ pub struct Measured {
     pub bars_found: usize,
 }
 
-/// Measures every leg photo of `legs.csv` (in parallel, with a progress bar); overlays go to
-/// `overlays.0` with the file extension `overlays.1`.
-pub fn measure_dataset(
-    dataset: &Path,
-    config: &I4Config,
-    rows: &[legs_csv::LegRow],
-    camera: &legcal_lens::Camera,
-    overlays: Option<(&Path, &str)>,
-) -> Result<Measured> {
+/// The prior of the limb stage: i4.toml's parameters, legs and camera placement.
+pub fn prior_of(dataset: &Path, config: &I4Config) -> Result<Prior> {
     let config_path = dataset.join("i4.toml");
     let camera_prior = config.camera_prior.as_ref().with_context(|| {
         format!(
@@ -105,7 +99,7 @@ pub fn measure_dataset(
             config_path.display()
         )
     })?;
-    let prior = Prior {
+    Ok(Prior {
         params: config.prior,
         legs: config.legs.geometry(),
         cam_from_base: camera_prior.cam_from_base().with_context(|| {
@@ -114,7 +108,18 @@ pub fn measure_dataset(
                 config_path.display()
             )
         })?,
-    };
+    })
+}
+
+/// Measures the leg photos of `rows` (in parallel, with a progress bar), predicted from
+/// `prior`; overlays go to `overlays.0` with the file extension `overlays.1`.
+pub fn measure_dataset(
+    dataset: &Path,
+    prior: &Prior,
+    rows: &[legs_csv::LegRow],
+    camera: &legcal_lens::Camera,
+    overlays: Option<(&Path, &str)>,
+) -> Result<Measured> {
     if let Some((dir, _)) = overlays {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
@@ -126,7 +131,7 @@ pub fn measure_dataset(
     let outcomes: Vec<PhotoOutcome> = rows
         .par_iter()
         .map(|row| {
-            let outcome = measure_row(dataset, row, camera, &prior, &range, overlays);
+            let outcome = measure_row(dataset, row, camera, prior, &range, overlays);
             bar.inc(1);
             outcome
         })
