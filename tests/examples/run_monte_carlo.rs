@@ -1,19 +1,20 @@
 //! Aggregates `legcal run` results over rendered datasets: the four-step and refined errors
 //! against `truth.json`, and the refined error against the reported standard deviation.
 //!
-//! `run_monte_carlo DATASET...` (each with `truth.json` and the `out/` of `legcal run`); see
-//! `benches/run_monte_carlo.sh`. The four steps and the refinement are run again here from
-//! `out/axes.json` and `out/camera.json` as `legcal run` runs them (intrinsics with the board
-//! calibration as prior), so that a change to the refinement is measured without measuring the
-//! photos again.
+//! `run_monte_carlo [--refit] DATASET...` (each with `truth.json` and the `out/` of `legcal
+//! run`); see `benches/run_monte_carlo.sh`. By default the figures are those of
+//! `out/i4-params.json`. With `--refit`, the four steps and the refinement are run again here
+//! from `out/axes.json` and `out/camera.json` (intrinsics with the board calibration as prior,
+//! no second look at the photos), so that a change to the refinement is measured without
+//! measuring the photos again.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // benchmark code: a failure should stop it loudly
 
 use std::path::PathBuf;
 
-use legcal_dataset::{legs_csv, AxesFile, CameraFile, I4Config, TruthFile};
+use legcal_dataset::{legs_csv, AxesFile, CameraFile, I4Config, ParamsFile, TruthFile};
 use legcal_identify::four_step;
-use legcal_model::PARAM_NAMES;
+use legcal_model::{Params, PARAM_NAMES};
 use legcal_refine::{refine, Intrinsics, Options, Start};
 use legcal_tests::{errors, ErrorStats};
 
@@ -23,8 +24,40 @@ fn main() {
     let mut normalized = Vec::new();
     let mut crb = Vec::new();
     let mut failed = Vec::new();
-    for dir in std::env::args().skip(1).map(PathBuf::from) {
+    let refit = std::env::args().any(|a| a == "--refit");
+    for dir in std::env::args()
+        .skip(1)
+        .filter(|a| a != "--refit")
+        .map(PathBuf::from)
+    {
         let truth = TruthFile::load(&dir.join("truth.json")).unwrap();
+        if !refit {
+            let Ok(text) = std::fs::read_to_string(dir.join("out/i4-params.json")) else {
+                failed.push(dir.display().to_string());
+                continue;
+            };
+            let file: ParamsFile = serde_json::from_str(&text).unwrap();
+            let four_step: Params =
+                serde_json::from_value(file.residuals["four_step"]["params"].clone()).unwrap();
+            let std = file.std.unwrap().to_array();
+            let e = errors(&file.params, &truth.params);
+            four.push(errors(&four_step, &truth.params));
+            refined.push(e);
+            normalized.push(std::array::from_fn::<f64, 7, _>(|i| e[i] / std[i]));
+            let unknowns = file.residuals["refinement"]["unknowns"].clone();
+            crb.push(std::array::from_fn::<f64, 7, _>(|i| {
+                unknowns[i]["crb"].as_f64().unwrap_or(f64::NAN)
+            }));
+            println!(
+                "{}: refined errors µm {:?}, variance factor {:.2}",
+                dir.display(),
+                e.map(|v| (v * 1e7).round() / 10.0),
+                file.residuals["refinement"]["variance_factor"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN)
+            );
+            continue;
+        }
         let rows = legs_csv::load(&dir.join("legs.csv")).unwrap();
         let axes_path = dir.join("out/axes.json");
         let Ok(axes) = AxesFile::load(&axes_path) else {

@@ -436,6 +436,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
             "refinement": {
                 "intrinsics": intrinsics_of(args.intrinsics).name(),
                 "unknowns": refined.unknowns,
+                "intrinsics_change": refined.intrinsics_change,
                 "crb_sigma_px": 0.1,
                 "variance_factor": refined.variance_factor,
                 "solver": refined.report,
@@ -487,12 +488,18 @@ pub fn run(args: &Args) -> Result<Outcome> {
             overlay: overlay_dir.map(|d| format!("{d}/{}", overlay_name(&p.image, "jpg"))),
         })
         .collect();
-    let nuisance: Vec<(String, String)> = refined
+    let mut nuisance: Vec<(String, String)> = refined
         .unknowns
         .iter()
-        .filter(|u| u.crb_nuisance_held.is_none())
+        .filter(|u| u.crb_nuisance_held.is_none() && !u.name.starts_with("camera_mode"))
         .map(|u| (u.name.to_string(), format!("{:.6} ± {:.6}", u.value, u.std)))
         .collect();
+    nuisance.extend(refined.intrinsics_change.iter().map(|u| {
+        (
+            format!("change of {} (from the board calibration)", u.name),
+            format!("{:+.6} ± {:.6}", u.value, u.std),
+        )
+    }));
     let report = html::render(&ReportInput {
         dataset: dataset.display().to_string(),
         command_line: ToolStamp::of_this_process().command_line,

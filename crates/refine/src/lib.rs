@@ -89,6 +89,11 @@ const STEPS: [f64; FULL] = [
     1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3,
 ];
 
+/// The intrinsics in `Camera::params()` order.
+const INTRINSIC_NAMES: [&str; MAX_MODES] = [
+    "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6",
+];
+
 /// A limb whose whitened residual norm exceeds this many robust standard deviations is left
 /// out (weight 0): a wrong edge or a bar taken for another, not noise.
 const REJECT_SIGMAS: f64 = 10.0;
@@ -265,6 +270,9 @@ pub struct Refined {
     /// Its standard deviation (`None` when the intrinsics are held).
     pub focal_scale_std: Option<f64>,
     pub principal_shift_px: [f64; 2],
+    /// With [`Intrinsics::Prior`]: the change of each intrinsic (`fx`, `fy`, `cx`, `cy` px,
+    /// then the distortion coefficients) from the board calibration, with its std (`crb` NaN).
+    pub intrinsics_change: Vec<Unknown>,
     /// Every estimated unknown (names as [`UNKNOWN_NAMES`]).
     pub unknowns: Vec<Unknown>,
     /// Standard deviations and Cramér–Rao bounds of the seven parameters (m).
@@ -726,6 +734,7 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
     per_photo.sort_by(|a, b| b.rms_px.total_cmp(&a.rms_px));
     // The focal scale and principal point shift, with the focal scale's std.
     let position = |i: usize| active.iter().position(|&a| a == i);
+    let mut intrinsics_change = Vec::new();
     let (focal_scale, focal_scale_std, principal_shift_px) =
         match (&options.intrinsics, &modes_of_prior) {
             (Intrinsics::Prior { camera, .. }, Some(modes)) => {
@@ -736,7 +745,19 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
                     .filter_map(|m| position(MODES + m))
                     .collect();
                 let cov_z = covariance.select_rows(&block).select_columns(&block);
-                let variance = (&a * cov_z * a.transpose())[(0, 0)];
+                let variance = (&a * &cov_z * a.transpose())[(0, 0)];
+                let cov_theta = modes * &cov_z * modes.transpose();
+                intrinsics_change = INTRINSIC_NAMES
+                    .iter()
+                    .zip(0..change.len())
+                    .map(|(name, i)| Unknown {
+                        name,
+                        value: change[i],
+                        std: cov_theta[(i, i)].max(0.0).sqrt(),
+                        crb: f64::NAN,
+                        crb_nuisance_held: None,
+                    })
+                    .collect();
                 (
                     (change[0] / camera.fx + change[1] / camera.fy) / 2.0,
                     Some(variance.max(0.0).sqrt()),
@@ -758,6 +779,7 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         focal_scale,
         focal_scale_std,
         principal_shift_px,
+        intrinsics_change,
         unknowns,
         std,
         crb,
