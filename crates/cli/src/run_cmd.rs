@@ -162,6 +162,22 @@ pub fn run(args: &Args) -> Result<Outcome> {
     let config_path = dataset.join("i4.toml");
     let config = I4Config::load(&config_path)?;
     let rows = legs_csv::load(&dataset.join("legs.csv"))?;
+    // The pose sets can be checked from legs.csv alone, before any photo is measured.
+    let planned: Vec<Photo> = rows
+        .iter()
+        .map(|r| Photo {
+            image: r.image.clone(),
+            q: r.q,
+            set: r.set,
+            bars: Vec::new(),
+        })
+        .collect();
+    plan(&planned).with_context(|| {
+        format!(
+            "{}: the pose sets cannot be identified",
+            dataset.join("legs.csv").display()
+        )
+    })?;
     let straightness_path = dataset.join("straightness.csv");
     let straightness_rows = if straightness_path.is_file() {
         Some(straightness_csv::load(&straightness_path)?)

@@ -94,5 +94,56 @@ fn a_dataset_without_legs_csv_is_named() {
     let message = text(&run.stderr);
     assert_eq!(run.status.code(), Some(2), "{message}");
     assert!(message.contains("legs.csv"), "{message}");
-    assert!(!out.join("i4-params.json").exists());
+    assert!(!out.exists(), "nothing is written");
+}
+
+#[test]
+fn too_few_poses_are_named_before_anything_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let set = dir.path().join("set");
+    let set_str = set.to_str().unwrap();
+    let made = legcal(&[
+        "simulate",
+        "--out",
+        set_str,
+        "--seed",
+        "7",
+        "--lock-photos",
+        "2",
+        "--free-photos",
+        "0",
+        "--board-photos",
+        "6",
+    ]);
+    assert!(made.status.success(), "{}", text(&made.stderr));
+    // One lock1 photo only: step 1 cannot find joint centre 1.
+    let csv = std::fs::read_to_string(set.join("legs.csv")).unwrap();
+    let mut lock1 = 0;
+    let kept: Vec<&str> = csv
+        .lines()
+        .filter(|line| {
+            if line.ends_with(",lock1") {
+                lock1 += 1;
+                lock1 == 1
+            } else {
+                true
+            }
+        })
+        .collect();
+    std::fs::write(set.join("legs.csv"), kept.join("\n") + "\n").unwrap();
+    let out = dir.path().join("out");
+    let run = legcal(&[
+        "run",
+        set_str,
+        "--out",
+        out.to_str().unwrap(),
+        "--no-overlays",
+    ]);
+    let message = text(&run.stderr);
+    assert_eq!(run.status.code(), Some(2), "{message}");
+    assert!(
+        message.contains("lock1") && message.contains("at least 2"),
+        "{message}"
+    );
+    assert!(!out.exists(), "nothing is written");
 }
