@@ -48,14 +48,22 @@ fn perturbed(params: &Params, cam_from_base: &Isometry3<f64>) -> Start {
     }
 }
 
-#[test]
-fn exact_limb_lines_give_back_parameters_pose_and_nuisance() {
+/// Refines exact limb lines of the paper-like set (seed 3) from a perturbed start, plain least
+/// squares; checks every parameter within `tolerance_m`.
+fn refine_exact(
+    intrinsics: Intrinsics,
+    tolerance_m: f64,
+) -> (
+    legcal_refine::Refined,
+    legcal_synth::SyntheticSet,
+    LimbSynthesis,
+) {
     let mut scenario = Scenario::paper_like();
     scenario.noise = AxisNoise::NONE;
     let set = generate(&scenario, 3).unwrap();
     let made = synthesis(false);
     let photos = with_limb_lines(&set.photos, &made, &mut ChaCha8Rng::seed_from_u64(1));
-    let mut options = Options::new(scenario.legs.clone(), FOCAL_PX, Intrinsics::Free);
+    let mut options = Options::new(scenario.legs.clone(), FOCAL_PX, intrinsics);
     options.huber_k = None;
     let refined = refine(
         &photos,
@@ -66,13 +74,19 @@ fn exact_limb_lines_give_back_parameters_pose_and_nuisance() {
     let e = errors(&refined.params, &scenario.truth);
     for i in 0..7 {
         assert!(
-            e[i].abs() <= EXACT_TOLERANCE_M,
-            "{}: error {:e} m ({:?})",
+            e[i].abs() <= tolerance_m,
+            "{}: error {:e} m, tolerance {tolerance_m:e} m ({:?})",
             PARAM_NAMES[i],
             e[i],
             refined.report
         );
     }
+    (refined, set, made)
+}
+
+#[test]
+fn exact_limb_lines_give_back_parameters_pose_and_nuisance() {
+    let (refined, set, made) = refine_exact(Intrinsics::Free, EXACT_TOLERANCE_M);
     let pose = refined.cam_from_base.inverse() * set.cam_from_base;
     assert!(pose.translation.vector.norm() < EXACT_TOLERANCE_M && pose.rotation.angle() < 1e-8);
     assert!(
@@ -147,11 +161,6 @@ const PRIOR_SCALE_RELATIVE_TOLERANCE: f64 = 0.05;
 
 #[test]
 fn a_prior_on_the_intrinsics_is_sharpened_by_the_leg_photos() {
-    let mut scenario = Scenario::paper_like();
-    scenario.noise = AxisNoise::NONE;
-    let set = generate(&scenario, 3).unwrap();
-    let made = synthesis(false);
-    let photos = with_limb_lines(&set.photos, &made, &mut ChaCha8Rng::seed_from_u64(1));
     // A pinhole calibration 0.5 px uncertain in fx, fy, cx, cy; its distortion known.
     let camera =
         legcal_lens::Camera::new(1024, 768, FOCAL_PX, FOCAL_PX, 511.5, 383.5, &[0.0; 5]).unwrap();
@@ -159,27 +168,8 @@ fn a_prior_on_the_intrinsics_is_sharpened_by_the_leg_photos() {
     for i in 0..9 {
         covariance[(i, i)] = if i < 4 { 0.25 } else { 1e-10 };
     }
-    let mut options = Options::new(
-        scenario.legs.clone(),
-        FOCAL_PX,
-        Intrinsics::Prior { camera, covariance },
-    );
-    options.huber_k = None;
-    let refined = refine(
-        &photos,
-        &perturbed(&scenario.truth, &set.cam_from_base),
-        &options,
-    )
-    .unwrap();
-    let e = errors(&refined.params, &scenario.truth);
-    for i in 0..7 {
-        assert!(
-            e[i].abs() <= PRIOR_TOLERANCE_M,
-            "{}: error {:e} m",
-            PARAM_NAMES[i],
-            e[i]
-        );
-    }
+    let (refined, _, made) =
+        refine_exact(Intrinsics::Prior { camera, covariance }, PRIOR_TOLERANCE_M);
     let prior_std = 0.5 / FOCAL_PX;
     let std = refined.focal_scale_std.unwrap();
     assert!(

@@ -101,14 +101,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
         print!("{}", summary(&estimate, &config.prior, std.as_ref()));
         println!("written: {}", out_file.display());
     }
-    if gates.is_empty() {
-        Ok(Outcome::Ok)
-    } else {
-        for gate in &gates {
-            eprintln!("quality gate failed: {gate}");
-        }
-        Ok(Outcome::GateFailed)
-    }
+    Ok(Outcome::of_gates(&gates))
 }
 
 /// The quality gates that failed, as sentences.

@@ -68,6 +68,19 @@ pub enum Outcome {
     GateFailed,
 }
 
+impl Outcome {
+    /// `Ok` when no quality gate failed; else each failed gate printed to stderr, `GateFailed`.
+    pub fn of_gates(failed: &[String]) -> Outcome {
+        if failed.is_empty() {
+            return Outcome::Ok;
+        }
+        for gate in failed {
+            eprintln!("quality gate failed: {gate}");
+        }
+        Outcome::GateFailed
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {

@@ -5,27 +5,14 @@
 
 mod common;
 
-use common::{legcal, text};
+use common::{legcal, simulate_small, text};
 
 #[test]
 fn bad_photos_are_named_and_the_rest_measured() {
     let dir = tempfile::tempdir().unwrap();
     let set = dir.path().join("set");
     let set_str = set.to_str().unwrap();
-    let made = legcal(&[
-        "simulate",
-        "--out",
-        set_str,
-        "--seed",
-        "4",
-        "--lock-photos",
-        "2",
-        "--free-photos",
-        "0",
-        "--board-photos",
-        "5",
-    ]);
-    assert!(made.status.success(), "{}", text(&made.stderr));
+    simulate_small(set_str, 4, 2, 0, 5);
     // The true intrinsics as camera.json (this test is about the photos, not the camera).
     let camera = dir.path().join("camera.json");
     std::fs::write(

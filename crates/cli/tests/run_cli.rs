@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{legcal, text};
+use common::{legcal, simulate_small, text};
 
 /// Largest |refined − truth| accepted on the sample, per parameter (m).
 const REFINED_TOLERANCE_M: f64 = 1e-4;
@@ -102,20 +102,7 @@ fn too_few_poses_are_named_before_anything_is_written() {
     let dir = tempfile::tempdir().unwrap();
     let set = dir.path().join("set");
     let set_str = set.to_str().unwrap();
-    let made = legcal(&[
-        "simulate",
-        "--out",
-        set_str,
-        "--seed",
-        "7",
-        "--lock-photos",
-        "2",
-        "--free-photos",
-        "0",
-        "--board-photos",
-        "6",
-    ]);
-    assert!(made.status.success(), "{}", text(&made.stderr));
+    simulate_small(set_str, 7, 2, 0, 6);
     // One lock1 photo only: step 1 cannot find joint centre 1.
     let csv = std::fs::read_to_string(set.join("legs.csv")).unwrap();
     let mut lock1 = 0;

@@ -76,8 +76,14 @@ pub fn load(path: &Path) -> Result<Vec<LegRow>, DatasetError> {
     parse(&text, path)
 }
 
-/// [`load`] on text already read; `path` names it in errors.
-pub fn parse(text: &str, path: &Path) -> Result<Vec<LegRow>, DatasetError> {
+/// A CSV reader over `text` (a leading byte-order mark dropped, fields trimmed, `#` comments)
+/// and the position of each of `names` in its header (case ignored); errors name `path` and
+/// list the expected header.
+pub(crate) fn reader_with_columns<'t, const N: usize>(
+    text: &'t str,
+    path: &Path,
+    names: &[&str; N],
+) -> Result<(csv::Reader<&'t [u8]>, [usize; N]), DatasetError> {
     let invalid = |message: String| DatasetError::Invalid {
         path: path.to_path_buf(),
         message,
@@ -91,18 +97,29 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<LegRow>, DatasetError> {
         .headers()
         .map_err(|e| invalid(format!("cannot read the header: {e}")))?
         .clone();
-    let mut column = [0usize; 6];
-    for (slot, name) in column.iter_mut().zip(COLUMNS) {
+    let mut column = [0usize; N];
+    for (slot, name) in column.iter_mut().zip(names) {
         *slot = headers
             .iter()
             .position(|h| h.eq_ignore_ascii_case(name))
             .ok_or_else(|| {
                 invalid(format!(
-                    "the header has no column {name:?}; expected image,q1,q2,q3,q4,set, got {}",
+                    "the header has no column {name:?}; expected {}, got {}",
+                    names.join(","),
                     headers.iter().collect::<Vec<_>>().join(",")
                 ))
             })?;
     }
+    Ok((reader, column))
+}
+
+/// [`load`] on text already read; `path` names it in errors.
+pub fn parse(text: &str, path: &Path) -> Result<Vec<LegRow>, DatasetError> {
+    let invalid = |message: String| DatasetError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    };
+    let (mut reader, column) = reader_with_columns(text, path, &COLUMNS)?;
     let mut rows = Vec::new();
     let mut seen = HashSet::new();
     for record in reader.records() {

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use legcal_model::Joints;
 
+use crate::legs_csv::reader_with_columns;
 use crate::{read_text, DatasetError};
 
 const COLUMNS: [&str; 4] = ["q1", "q2", "q3", "q4"];
@@ -20,27 +21,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<Joints>, DatasetError> {
         path: path.to_path_buf(),
         message,
     };
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let mut reader = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(text.as_bytes());
-    let headers = reader
-        .headers()
-        .map_err(|e| invalid(format!("cannot read the header: {e}")))?
-        .clone();
-    let mut column = [0usize; 4];
-    for (slot, name) in column.iter_mut().zip(COLUMNS) {
-        *slot = headers
-            .iter()
-            .position(|h| h.eq_ignore_ascii_case(name))
-            .ok_or_else(|| {
-                invalid(format!(
-                    "the header has no column {name:?}; expected q1,q2,q3,q4, got {}",
-                    headers.iter().collect::<Vec<_>>().join(",")
-                ))
-            })?;
-    }
+    let (mut reader, column) = reader_with_columns(text, path, &COLUMNS)?;
     let mut rows = Vec::new();
     for record in reader.records() {
         let record = record.map_err(|e| invalid(e.to_string()))?;

@@ -71,6 +71,23 @@ impl DisplacementTable {
     }
 }
 
+/// The sightings every parameter set can place, each with `C_a` per set.
+fn reachable<'a>(
+    sightings: &'a [PlateBoardSighting],
+    models: &[Params],
+) -> Vec<(&'a PlateBoardSighting, Vec<Point3<f64>>)> {
+    sightings
+        .iter()
+        .filter_map(|s| {
+            let centres: Option<Vec<Point3<f64>>> = models
+                .iter()
+                .map(|p| direct(p, &s.q).ok().map(|pose| pose.c_a_in_base))
+                .collect();
+            centres.map(|c| (s, c))
+        })
+        .collect()
+}
+
 /// Gaps between measured and modelled displacements of consecutive sightings. Sightings whose
 /// pose the model cannot reach for some parameter set are left out of every row (so that all
 /// models are compared on the same displacements). `None` with fewer than two usable sightings.
@@ -78,16 +95,8 @@ pub fn displacement_gaps(
     sightings: &[PlateBoardSighting],
     models: &[(&str, Params)],
 ) -> Option<DisplacementTable> {
-    let usable: Vec<(&PlateBoardSighting, Vec<Point3<f64>>)> = sightings
-        .iter()
-        .filter_map(|s| {
-            let centres: Option<Vec<Point3<f64>>> = models
-                .iter()
-                .map(|(_, p)| direct(p, &s.q).ok().map(|pose| pose.c_a_in_base))
-                .collect();
-            centres.map(|c| (s, c))
-        })
-        .collect();
+    let params: Vec<Params> = models.iter().map(|(_, p)| *p).collect();
+    let usable = reachable(sightings, &params);
     if usable.len() < 2 {
         return None;
     }
@@ -152,16 +161,8 @@ pub fn lateral_gaps(
     sightings: &[PlateBoardSighting],
     models: &[(&str, Params, Isometry3<f64>)],
 ) -> Option<LateralTable> {
-    let usable: Vec<(&PlateBoardSighting, Vec<Point3<f64>>)> = sightings
-        .iter()
-        .filter_map(|s| {
-            let centres: Option<Vec<Point3<f64>>> = models
-                .iter()
-                .map(|(_, p, _)| direct(p, &s.q).ok().map(|pose| pose.c_a_in_base))
-                .collect();
-            centres.map(|c| (s, c))
-        })
-        .collect();
+    let params: Vec<Params> = models.iter().map(|(_, p, _)| *p).collect();
+    let usable = reachable(sightings, &params);
     if usable.len() < 2 {
         return None;
     }

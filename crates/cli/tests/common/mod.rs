@@ -22,3 +22,21 @@ pub fn stderr(out: &Output) -> String {
 pub fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }
+
+/// Renders a small dataset into `out` (`legcal simulate`); panics with its stderr on failure.
+pub fn simulate_small(out: &str, seed: u32, lock_photos: u32, free_photos: u32, board_photos: u32) {
+    let made = legcal(&[
+        "simulate",
+        "--out",
+        out,
+        "--seed",
+        &seed.to_string(),
+        "--lock-photos",
+        &lock_photos.to_string(),
+        "--free-photos",
+        &free_photos.to_string(),
+        "--board-photos",
+        &board_photos.to_string(),
+    ]);
+    assert!(made.status.success(), "{}", text(&made.stderr));
+}
