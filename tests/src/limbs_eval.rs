@@ -157,10 +157,6 @@ pub fn evaluate(
     range: &SearchRange,
 ) -> Result<LimbReport, String> {
     let config = I4Config::load(&dataset.join("i4.toml")).map_err(|e| e.to_string())?;
-    let limbs: LimbsFile = serde_json::from_str(
-        &std::fs::read_to_string(dataset.join("truth-limbs.json")).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| e.to_string())?;
     let rows = legs_csv::load(&dataset.join("legs.csv")).map_err(|e| e.to_string())?;
     let prior = Prior {
         params: config.prior,
@@ -199,13 +195,94 @@ pub fn evaluate(
         })
         .collect();
     let elapsed = started.elapsed().as_secs_f64();
-    let mut report = LimbReport {
-        photos: rows.len(),
-        seconds_per_photo: elapsed * rayon::current_num_threads() as f64 / rows.len().max(1) as f64,
-        ..LimbReport::default()
-    };
-    for (image, measured) in &results {
-        let measured = measured.as_ref().map_err(|e| format!("{image}: {e}"))?;
+    let mut measured = Vec::with_capacity(results.len());
+    for (image, result) in results {
+        let result = result.map_err(|e| format!("{image}: {e}"))?;
+        let bars = result
+            .bars
+            .iter()
+            .map(|b| MeasuredBar {
+                leg: b.leg,
+                side: b.side,
+                u: b.u,
+                point: b.point,
+                covariance: b.covariance,
+                limb_normals: b.limbs.iter().map(|l| l.normal).collect(),
+            })
+            .collect();
+        measured.push((image, bars));
+    }
+    let mut report = compare(dataset, camera, &measured)?;
+    report.photos = rows.len();
+    report.seconds_per_photo =
+        elapsed * rayon::current_num_threads() as f64 / rows.len().max(1) as f64;
+    Ok(report)
+}
+
+/// One bar as measured, from the limb stage or from an `axes.json`.
+struct MeasuredBar {
+    leg: usize,
+    side: Side,
+    u: Vector3<f64>,
+    point: Vector3<f64>,
+    covariance: nalgebra::Matrix6<f64>,
+    limb_normals: Vec<Vector3<f64>>,
+}
+
+/// The bars of an `axes.json` (as `legcal legs` or `legcal run` wrote them) against the truth;
+/// bars without a covariance count with an infinite one.
+pub fn evaluate_axes(
+    dataset: &Path,
+    camera: &Camera,
+    photos: &[legcal_dataset::Photo],
+) -> Result<LimbReport, String> {
+    let rows = legs_csv::load(&dataset.join("legs.csv")).map_err(|e| e.to_string())?;
+    let measured: Vec<(String, Vec<MeasuredBar>)> = rows
+        .iter()
+        .map(|row| {
+            let bars = photos
+                .iter()
+                .find(|p| p.image == row.image)
+                .map(|p| {
+                    p.bars
+                        .iter()
+                        .map(|b| MeasuredBar {
+                            leg: b.leg,
+                            side: b.side,
+                            u: b.axis_in_cam.dir,
+                            point: b.axis_in_cam.point.coords,
+                            covariance: b
+                                .cov
+                                .unwrap_or_else(|| nalgebra::Matrix6::identity() * 1e30),
+                            limb_normals: b
+                                .limbs
+                                .as_ref()
+                                .map(|l| l.iter().map(|l| l.normal).collect())
+                                .unwrap_or_default(),
+                        })
+                        .collect()
+                })
+                .unwrap_or_default();
+            (row.image.clone(), bars)
+        })
+        .collect();
+    let mut report = compare(dataset, camera, &measured)?;
+    report.photos = rows.len();
+    Ok(report)
+}
+
+/// The measured bars of each photo against `truth-limbs.json`.
+fn compare(
+    dataset: &Path,
+    camera: &Camera,
+    results: &[(String, Vec<MeasuredBar>)],
+) -> Result<LimbReport, String> {
+    let limbs: LimbsFile = serde_json::from_str(
+        &std::fs::read_to_string(dataset.join("truth-limbs.json")).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    let mut report = LimbReport::default();
+    for (image, bars) in results {
         let truth_photo = limbs
             .photos
             .iter()
@@ -214,8 +291,7 @@ pub fn evaluate(
         for bar_truth in &truth_photo.bars {
             let side = Side::from_sign(bar_truth.side as i64).ok_or("bad side in truth")?;
             let visible = bar_truth.visible_fraction >= 0.3;
-            let found = measured
-                .bars
+            let found = bars
                 .iter()
                 .find(|b| b.leg + 1 == bar_truth.leg && b.side == side);
             if visible {
@@ -250,19 +326,18 @@ pub fn evaluate(
             for limb_truth in &bar_truth.limbs {
                 let tn = Vector3::from(limb_truth.normal);
                 let fitted = bar
-                    .limbs
+                    .limb_normals
                     .iter()
-                    .max_by(|a, b| a.normal.dot(&tn).total_cmp(&b.normal.dot(&tn)));
+                    .max_by(|a, b| a.dot(&tn).total_cmp(&b.dot(&tn)));
                 if let Some(fitted) = fitted {
-                    let offsets = limb_offsets(camera, &fitted.normal, limb_truth);
+                    let offsets = limb_offsets(camera, fitted, limb_truth);
                     if std::env::var("LEGCAL_DEBUG").is_ok() {
                         eprintln!(
-                            "{image} leg {} side {:+} limb: mean offset {:+.3} px ({} pts), fitted rms {:.3} px, visible {:.2}",
+                            "{image} leg {} side {:+} limb: mean offset {:+.3} px ({} pts), visible {:.2}",
                             bar_truth.leg,
                             bar_truth.side,
                             mean(&offsets),
                             offsets.len(),
-                            fitted.rms_px,
                             bar_truth.visible_fraction
                         );
                     }

@@ -57,7 +57,30 @@ pub fn run(args: &Args) -> Result<Outcome> {
     })?;
     let overlays = args.overlays.as_deref().map(|dir| (dir, "png"));
     let prior = prior_of(&args.dataset, &config)?;
-    let measured = measure_dataset(&args.dataset, &prior, &rows, &camera, overlays)?;
+    let mut measured = measure_dataset(&args.dataset, &prior, &rows, &camera, overlays)?;
+    // Refine the camera pose (with the kinematics) from what was found, predict again and look
+    // again where the first look missed bars or found outliers.
+    match first_refinement(&measured.photos, &config, &camera) {
+        Ok(refined) => {
+            let look = second_look(
+                &args.dataset,
+                &config,
+                &rows,
+                &camera,
+                overlays,
+                &mut measured,
+                &refined,
+            );
+            if !look.photos.is_empty() {
+                eprintln!(
+                    "second look at {} photos, predicted from the refined camera pose and parameters: {} improved",
+                    look.photos.len(),
+                    look.improved.len()
+                );
+            }
+        }
+        Err(e) => eprintln!("note: no second look at the photos (the first look does not identify the robot: {e:#})"),
+    }
     for warning in &measured.warnings {
         eprintln!("warning: {warning}");
     }
@@ -162,6 +185,121 @@ pub fn measure_dataset(
         );
     }
     Ok(measured)
+}
+
+/// What a second look changed.
+#[derive(Clone, Debug, Default)]
+pub struct SecondLook {
+    /// The photos looked at again.
+    pub photos: Vec<String>,
+    /// Those whose bars were replaced, and how.
+    pub improved: Vec<String>,
+}
+
+/// A second look, predicted from `refined` (the parameters and camera pose fitted to what the
+/// first look found), at the photos where bars were missed or the refinement left limbs out as
+/// outliers: where a poor prior placed the search wrongly. A photo's bars (and its warnings)
+/// are replaced when the second look found more of them, or when limbs had been left out.
+pub fn second_look(
+    dataset: &Path,
+    config: &I4Config,
+    rows: &[legs_csv::LegRow],
+    camera: &legcal_lens::Camera,
+    overlays: Option<(&Path, &str)>,
+    measured: &mut Measured,
+    refined: &legcal_refine::Refined,
+) -> SecondLook {
+    let left_out = |image: &str| {
+        refined
+            .limbs
+            .iter()
+            .any(|l| l.image == image && l.weight == 0.0)
+    };
+    let retry: Vec<legs_csv::LegRow> = rows
+        .iter()
+        .filter(|row| {
+            let bars = measured
+                .photos
+                .iter()
+                .find(|p| p.image == row.image)
+                .map_or(0, |p| p.bars.len());
+            bars < 8 || left_out(&row.image)
+        })
+        .cloned()
+        .collect();
+    let mut look = SecondLook {
+        photos: retry.iter().map(|r| r.image.clone()).collect(),
+        improved: Vec::new(),
+    };
+    if retry.is_empty() {
+        return look;
+    }
+    let prior = Prior {
+        params: refined.params,
+        legs: config.legs.geometry(),
+        cam_from_base: refined.cam_from_base,
+    };
+    let Ok(again) = measure_dataset(dataset, &prior, &retry, camera, overlays) else {
+        return look;
+    };
+    let mut replaced = Vec::new();
+    for photo in again.photos {
+        match measured.photos.iter_mut().find(|p| p.image == photo.image) {
+            Some(old) if photo.bars.len() > old.bars.len() || left_out(&old.image) => {
+                look.improved.push(format!(
+                    "{}: {} bars, {} before",
+                    photo.image,
+                    photo.bars.len(),
+                    old.bars.len()
+                ));
+                replaced.push(format!("{}:", photo.image));
+                *old = photo;
+            }
+            Some(_) => {}
+            None => {
+                look.improved.push(format!(
+                    "{}: {} bars, none before",
+                    photo.image,
+                    photo.bars.len()
+                ));
+                replaced.push(format!("{}:", photo.image));
+                measured.photos.push(photo);
+            }
+        }
+    }
+    let order = |image: &str| rows.iter().position(|r| r.image == image);
+    measured.photos.sort_by_key(|p| order(&p.image));
+    let is_replaced = |w: &String| replaced.iter().any(|image| w.starts_with(image.as_str()));
+    measured.warnings.retain(|w| !is_replaced(w));
+    measured
+        .warnings
+        .extend(again.warnings.into_iter().filter(|w| is_replaced(w)));
+    let photos = &measured.photos;
+    measured
+        .excluded
+        .retain(|image| !photos.iter().any(|p| &p.image == image));
+    measured.bars_found = photos.iter().map(|p| p.bars.len()).sum();
+    look
+}
+
+/// The refinement a second look is predicted from: the four steps, then the refinement with
+/// the intrinsics held.
+pub fn first_refinement(
+    photos: &[Photo],
+    config: &I4Config,
+    camera: &legcal_lens::Camera,
+) -> Result<legcal_refine::Refined> {
+    let (four, _) = legcal_identify::four_step(photos)?;
+    let options = legcal_refine::Options::new(
+        config.legs.geometry(),
+        (camera.fx * camera.fy).sqrt(),
+        legcal_refine::Intrinsics::Fixed,
+    );
+    let start = legcal_refine::Start {
+        params: four.params,
+        cam_from_base: four.cam_from_base,
+    };
+    Ok(legcal_refine::refine(photos, &start, &options)?)
 }
 
 /// The overlay file of a photo: its dataset path flattened, with `extension`.

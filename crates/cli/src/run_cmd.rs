@@ -25,9 +25,8 @@ use nalgebra::{Isometry3, Point3};
 use rayon::prelude::*;
 use serde_json::json;
 
-use crate::legs_cmd::{measure_dataset, overlay_name, prior_of};
+use crate::legs_cmd::{measure_dataset, overlay_name, prior_of, second_look};
 use crate::{camera_cmd, Outcome};
-use legcal_limbs::Prior;
 
 /// The dataset `legcal run` uses when none is named.
 pub const SAMPLE_DATASET: &str = "calib-data/sample";
@@ -284,81 +283,19 @@ pub fn run(args: &Args) -> Result<Outcome> {
             .context("the refinement failed; the four-step result is in the report's log")
     })?;
 
-    // 4b. A second look, predicted from the refined estimate, at the photos where bars were
-    // missed or limbs left out as outliers (a poor prior placed the search wrongly there).
-    let retry: Vec<legs_csv::LegRow> = rows
-        .iter()
-        .filter(|row| {
-            let bars = photos
-                .iter()
-                .find(|p| p.image == row.image)
-                .map_or(0, |p| p.bars.len());
-            bars < 8
-                || first
-                    .limbs
-                    .iter()
-                    .any(|l| l.image == row.image && l.weight == 0.0)
-        })
-        .cloned()
-        .collect();
-    let mut photos = photos;
-    let mut improved = Vec::new();
-    if !retry.is_empty() {
-        let refined_prior = Prior {
-            params: first.params,
-            legs: config.legs.geometry(),
-            cam_from_base: first.cam_from_base,
-        };
-        let again = stages.time("second look", || {
-            Ok(measure_dataset(&dataset, &refined_prior, &retry, &camera, overlays).ok())
-        })?;
-        let (again_photos, again_warnings) =
-            again.map_or((Vec::new(), Vec::new()), |m| (m.photos, m.warnings));
-        for photo in again_photos {
-            let outliers = |image: &str| {
-                first
-                    .limbs
-                    .iter()
-                    .filter(|l| l.image == image && l.weight == 0.0)
-                    .count()
-            };
-            match photos.iter_mut().find(|p| p.image == photo.image) {
-                Some(old) if photo.bars.len() > old.bars.len() || outliers(&old.image) > 0 => {
-                    improved.push(format!(
-                        "{}: {} bars, {} before",
-                        photo.image,
-                        photo.bars.len(),
-                        old.bars.len()
-                    ));
-                    *old = photo;
-                }
-                Some(_) => {}
-                None => {
-                    improved.push(format!(
-                        "{}: {} bars, none before",
-                        photo.image,
-                        photo.bars.len()
-                    ));
-                    photos.push(photo);
-                }
-            }
-        }
-        let order = |image: &str| rows.iter().position(|r| r.image == image);
-        photos.sort_by_key(|p| order(&p.image));
-        // Each replaced photo's warnings are those of its second look.
-        let replaced: Vec<String> = improved
-            .iter()
-            .filter_map(|line| line.split_once(':').map(|(image, _)| format!("{image}:")))
-            .collect();
-        measured
-            .warnings
-            .retain(|w| !replaced.iter().any(|image| w.starts_with(image.as_str())));
-        measured.warnings.extend(
-            again_warnings
-                .into_iter()
-                .filter(|w| replaced.iter().any(|image| w.starts_with(image.as_str()))),
-        );
-    }
+    // 4b. A second look at the photos where bars were missed or limbs left out.
+    let look = stages.time("second look", || {
+        Ok(second_look(
+            &dataset,
+            &config,
+            &rows,
+            &camera,
+            overlays,
+            &mut measured,
+            &first,
+        ))
+    })?;
+    let photos = measured.photos.clone();
     // What the limb stage finally gave: axes.json, and its warnings.
     let axes_file = AxesFile::from_photos(&photos, Some(ToolStamp::of_this_process()));
     write_file(&outputs.axes, &axes_file.to_json(), overwrite)?;
@@ -379,7 +316,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
         cam_from_base: first.cam_from_base,
     };
     let (refined, modes) = stages.time("refinement again", || {
-        let refined = if improved.is_empty() {
+        let refined = if look.improved.is_empty() {
             first.clone()
         } else {
             refine_with(&photos, &start, args.intrinsics)
@@ -477,7 +414,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
                 "downweighted": downweighted,
             },
             "validation": {"displacements": displacements, "across_line_of_sight": lateral, "straightness": straight},
-            "second_look": {"photos": retry.iter().map(|r| r.image.clone()).collect::<Vec<_>>(), "improved": improved},
+            "second_look": {"photos": look.photos, "improved": look.improved},
             "stages_s": stages.0,
             "warnings": warnings,
             "failed_gates": gates,
@@ -569,11 +506,11 @@ pub fn run(args: &Args) -> Result<Outcome> {
                 lateral.as_ref()
             )
         );
-        if !retry.is_empty() {
+        if !look.photos.is_empty() {
             println!(
                 "second look at {} photos from the refined estimate: {} improved",
-                retry.len(),
-                improved.len()
+                look.photos.len(),
+                look.improved.len()
             );
         }
         println!(
