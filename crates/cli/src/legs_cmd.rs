@@ -61,7 +61,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
     // Refine the camera pose (with the kinematics) from what was found, predict again and look
     // again where the first look missed bars or found outliers.
     match first_refinement(&measured.photos, &config, &camera) {
-        Ok(refined) => {
+        Ok(first) => {
             let look = second_look(
                 &args.dataset,
                 &config,
@@ -69,7 +69,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
                 &camera,
                 overlays,
                 &mut measured,
-                &refined,
+                &first,
             );
             if !look.photos.is_empty() {
                 eprintln!(
@@ -78,8 +78,20 @@ pub fn run(args: &Args) -> Result<Outcome> {
                     look.improved.len()
                 );
             }
+            let last = if look.improved.is_empty() {
+                Some(first)
+            } else {
+                first_refinement(&measured.photos, &config, &camera).ok()
+            };
+            if let Some(last) = last {
+                let factor = last.variance_factor.max(1.0);
+                scale_covariances(&mut measured.photos, factor);
+                eprintln!(
+                    "covariances scaled by {factor:.2}: the limb lines' a-posteriori variance factor against the refined mechanism"
+                );
+            }
         }
-        Err(e) => eprintln!("note: no second look at the photos (the first look does not identify the robot: {e:#})"),
+        Err(e) => eprintln!("note: no second look at the photos and no a-posteriori covariance scale (the first look does not identify the robot: {e:#})"),
     }
     for warning in &measured.warnings {
         eprintln!("warning: {warning}");
@@ -280,6 +292,23 @@ pub fn second_look(
         .retain(|image| !photos.iter().any(|p| &p.image == image));
     measured.bars_found = photos.iter().map(|p| p.bars.len()).sum();
     look
+}
+
+/// Multiplies every bar's and limb's covariance by `factor`: the a-posteriori variance factor
+/// of the limb lines against the refined mechanism (`χ²/dof`), when the limb stage's own
+/// covariances are too small (they miss part of the error that is correlated along a limb;
+/// `docs/math/limbs.md`).
+pub fn scale_covariances(photos: &mut [Photo], factor: f64) {
+    for bar in photos.iter_mut().flat_map(|p| p.bars.iter_mut()) {
+        if let Some(cov) = bar.cov.as_mut() {
+            *cov *= factor;
+        }
+        if let Some(limbs) = bar.limbs.as_mut() {
+            for limb in limbs.iter_mut() {
+                limb.cov *= factor;
+            }
+        }
+    }
 }
 
 /// The refinement a second look is predicted from: the four steps, then the refinement with

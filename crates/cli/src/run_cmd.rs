@@ -25,7 +25,7 @@ use nalgebra::{Isometry3, Point3};
 use rayon::prelude::*;
 use serde_json::json;
 
-use crate::legs_cmd::{measure_dataset, overlay_name, prior_of, second_look};
+use crate::legs_cmd::{measure_dataset, overlay_name, prior_of, scale_covariances, second_look};
 use crate::{camera_cmd, Outcome};
 
 /// The dataset `legcal run` uses when none is named.
@@ -298,7 +298,6 @@ pub fn run(args: &Args) -> Result<Outcome> {
     let photos = measured.photos.clone();
     // What the limb stage finally gave: axes.json, and its warnings.
     let axes_file = AxesFile::from_photos(&photos, Some(ToolStamp::of_this_process()));
-    write_file(&outputs.axes, &axes_file.to_json(), overwrite)?;
     let (photos, axes_warnings) = axes_file.check(&outputs.axes, Some(&rows))?;
     measured
         .excluded
@@ -338,6 +337,12 @@ pub fn run(args: &Args) -> Result<Outcome> {
         .collect();
         Ok((refined, modes))
     })?;
+    // axes.json with the covariances scaled by the limb lines' a-posteriori variance factor, so
+    // that its axes can be used on their own (e.g. by `legcal identify`).
+    let mut scaled = photos.clone();
+    scale_covariances(&mut scaled, refined.variance_factor.max(1.0));
+    let axes_file = AxesFile::from_photos(&scaled, Some(ToolStamp::of_this_process()));
+    write_file(&outputs.axes, &axes_file.to_json(), overwrite)?;
     for name in &refined.photos_left_out {
         warnings.push(format!(
             "{name}: the four-step parameters cannot place the plate for its encoders; left out of the refinement"

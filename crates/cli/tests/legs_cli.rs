@@ -77,3 +77,72 @@ fn bad_photos_are_named_and_the_rest_measured() {
     assert_eq!(again.status.code(), Some(2));
     assert!(text(&again.stderr).contains("--force"));
 }
+
+/// The limb-stage issue's criteria, on the sample with the true intrinsics (this stage alone).
+const FOUND_FRACTION_MIN: f64 = 0.98;
+const LATERAL_RMS_MAX_M: f64 = 0.05e-3;
+const DIRECTION_RMS_MAX_DEG: f64 = 0.02;
+/// Share of axes whose error lies within the 3σ region of their reported covariance.
+const WITHIN_3_SIGMA_MIN: f64 = 0.95;
+
+#[test]
+fn the_sample_axes_are_found_and_their_covariance_is_honest() {
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/../../calib-data/sample");
+    let dir = tempfile::tempdir().unwrap();
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{sample}/truth.json")).unwrap())
+            .unwrap();
+    let mut camera = truth["camera"].clone();
+    camera["rms_px"] = 0.0.into();
+    camera["std"] =
+        serde_json::json!({"fx": 0.0, "fy": 0.0, "cx": 0.0, "cy": 0.0, "dist": [0, 0, 0, 0, 0]});
+    let camera_path = dir.path().join("camera.json");
+    std::fs::write(&camera_path, camera.to_string()).unwrap();
+    let axes = dir.path().join("axes.json");
+    let run = legcal(&[
+        "legs",
+        sample,
+        "--camera",
+        camera_path.to_str().unwrap(),
+        "--out",
+        axes.to_str().unwrap(),
+    ]);
+    let stderr = text(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(stderr.contains("covariances scaled by"), "{stderr}");
+    let rows =
+        legcal_dataset::legs_csv::load(&std::path::Path::new(sample).join("legs.csv")).unwrap();
+    let (photos, _) = legcal_dataset::AxesFile::load(&axes)
+        .unwrap()
+        .check(&axes, Some(&rows))
+        .unwrap();
+    let true_camera = legcal_tests::truth_camera(std::path::Path::new(sample)).unwrap();
+    let report = legcal_tests::limbs_eval::evaluate_axes(
+        std::path::Path::new(sample),
+        &true_camera,
+        &photos,
+    )
+    .unwrap();
+    eprintln!("{}", report.summary());
+    assert!(
+        report.found_fraction() >= FOUND_FRACTION_MIN,
+        "found {:.3}",
+        report.found_fraction()
+    );
+    assert_eq!(report.wrong_associations, 0);
+    assert!(
+        report.lateral_rms_m() <= LATERAL_RMS_MAX_M,
+        "lateral {} m",
+        report.lateral_rms_m()
+    );
+    assert!(
+        report.direction_rms_rad() <= DIRECTION_RMS_MAX_DEG.to_radians(),
+        "direction {}°",
+        report.direction_rms_rad().to_degrees()
+    );
+    assert!(
+        report.within_3_sigma() >= WITHIN_3_SIGMA_MIN,
+        "{:.3} of the axes within 3σ, need {WITHIN_3_SIGMA_MIN}",
+        report.within_3_sigma()
+    );
+}
