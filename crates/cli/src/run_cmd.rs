@@ -278,9 +278,25 @@ pub fn run(args: &Args) -> Result<Outcome> {
         let options = RefineOptions::new(config.legs.geometry(), focal_px, intrinsics_of(mode));
         refine(photos, start, &options)
     };
+    // Where the refinement fails, the axes are written all the same, for `legcal identify`.
+    let failed_refinement = |e: legcal_refine::RefineError| -> anyhow::Error {
+        let file = AxesFile::from_photos(&photos, Some(ToolStamp::of_this_process()));
+        let written = write_file(&outputs.axes, &file.to_json(), overwrite).is_ok();
+        let hint = if written {
+            format!(
+                "; the bar axes are in {}: `legcal identify --axes {} --config {} --out {}` gives the paper's four steps alone",
+                outputs.axes.display(),
+                outputs.axes.display(),
+                config_path.display(),
+                outputs.dir.display()
+            )
+        } else {
+            String::new()
+        };
+        anyhow::anyhow!("the refinement failed: {e}{hint}")
+    };
     let first = stages.time("refinement", || {
-        refine_with(&photos, &start, args.intrinsics)
-            .context("the refinement failed; the four-step result is in the report's log")
+        refine_with(&photos, &start, args.intrinsics).map_err(failed_refinement)
     })?;
 
     // 4b. A second look at the photos where bars were missed or limbs left out.
