@@ -64,16 +64,6 @@ impl Gradient {
         let n = s.normal;
         self.at(s.centre - n * s.half_width).dot(&n) - self.at(s.centre + n * s.half_width).dot(&n)
     }
-
-    /// |Σ station scores| of a bar, every `step`-th station.
-    fn bar_score(&self, stations: &[Station], step: usize) -> f64 {
-        stations
-            .iter()
-            .step_by(step.max(1))
-            .map(|s| self.station_score(s))
-            .sum::<f64>()
-            .abs()
-    }
 }
 
 fn blur(image: &[f32], width: usize, height: usize, sigma: f64) -> Vec<f32> {
@@ -131,8 +121,9 @@ impl Move {
         }
     }
 
-    fn apply(&self, s: &Station) -> Station {
-        let rotation = Rotation2::new(self.angle);
+    /// The station moved; `rotation` is the move's (`Rotation2::new(angle)`, computed once by
+    /// the caller).
+    fn apply(&self, s: &Station, rotation: &Rotation2<f64>) -> Station {
         let mut relative = s.centre - self.pivot;
         let along = relative.dot(&self.spacing_dir);
         relative += self.spacing_dir * (along * (self.spacing - 1.0));
@@ -146,7 +137,22 @@ impl Move {
 }
 
 fn moved(stations: &[Station], m: &Move) -> Vec<Station> {
-    stations.iter().map(|s| m.apply(s)).collect()
+    let rotation = Rotation2::new(m.angle);
+    stations.iter().map(|s| m.apply(s, &rotation)).collect()
+}
+
+impl Gradient {
+    /// |Σ station scores| of a bar's stations moved by `m`, every `step`-th station; only the
+    /// stations scored are moved (the search evaluates tens of thousands of moves per photo).
+    fn moved_score(&self, stations: &[Station], m: &Move, step: usize) -> f64 {
+        let rotation = Rotation2::new(m.angle);
+        stations
+            .iter()
+            .step_by(step.max(1))
+            .map(|s| self.station_score(&m.apply(s, &rotation)))
+            .sum::<f64>()
+            .abs()
+    }
 }
 
 /// Search ranges of the coarse stages.
@@ -184,7 +190,7 @@ pub fn locate(
     let bars: Vec<&[Station]> = predicted.iter().map(|b| b.stations.as_slice()).collect();
     // 1. The whole photo.
     let total = |g: &Gradient, m: &Move, step: usize| -> f64 {
-        bars.iter().map(|s| g.bar_score(&moved(s, m), step)).sum()
+        bars.iter().map(|s| g.moved_score(s, m, step)).sum()
     };
     let mut best = (f64::NEG_INFINITY, Move::identity());
     let shift_step = 3.0;
@@ -245,7 +251,7 @@ pub fn locate(
         let leg_score = |g: &Gradient, m: &Move, step: usize| -> f64 {
             members
                 .iter()
-                .map(|&b| g.bar_score(&moved(&placed[b], m), step))
+                .map(|&b| g.moved_score(&placed[b], m, step))
                 .sum()
         };
         let make = |angle_deg: f64, offset: f64, spacing: f64, width: f64| Move {
@@ -314,7 +320,7 @@ pub fn locate(
                         width,
                         ..Move::identity()
                     };
-                    let score = gradient.bar_score(&moved(stations, &m), 1);
+                    let score = gradient.moved_score(stations, &m, 1);
                     if score > best.0 {
                         best = (score, m);
                     }
