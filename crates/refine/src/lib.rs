@@ -6,21 +6,23 @@
 //!
 //! - unknowns: the seven parameters, `cam_from_base` (a rotation vector applied on the left of
 //!   the starting rotation, and the translation), and nuisance unknowns that absorb what the
-//!   edge model may get wrong: the bars' effective radius, a constant edge bias `b` (px,
-//!   positive outwards: every limb seen `b` px outside the true one), the focal scale `κ`
-//!   (`f_true = f·(1 + κ)`) and a principal point shift (px);
+//!   edge model and the camera calibration may get wrong: the bars' effective radius, a
+//!   constant edge bias `b` (px, positive outwards: every limb seen `b` px outside the true
+//!   one), and the intrinsics ([`Intrinsics`]): held; every intrinsic with the board
+//!   calibration's covariance as prior (through its principal modes, acting on the measured end
+//!   points); or a free focal scale `κ` (`f_true = f·(1 + κ)`) and principal point shift;
 //! - model: for each photo, the direct kinematics at its encoders, each bar's axis
-//!   (`legcal_model::bar_axis`), its two limb planes (`legcal_model::limb_plane_normals`), moved
-//!   into the calibrated camera's normalized coordinates (`n ↦ (n_x, n_y, n_z (1+κ) − n_x δx −
-//!   n_y δy)`, `δ = shift / f`) and outwards by `b/f`;
+//!   (`legcal_model::bar_axis`), its two limb planes (`legcal_model::limb_plane_normals`),
+//!   moved outwards by `b/f`;
 //! - residuals: for each measured limb line, the signed distances (px) of its two measured end
 //!   points from the predicted line, whitened by their covariance (from the limb line's 3×3
-//!   covariance); a prior residual per intrinsic unknown in [`Intrinsics::Prior`];
+//!   covariance); the prior's residuals (standard-normal modes);
 //! - robust: Huber weights on each limb's whitened residual (iteratively reweighted), and
 //!   limbs beyond 10 robust σ left out (weight 0);
 //! - uncertainty: the inverse information matrix, the limb part scaled by the a-posteriori
-//!   variance factor `χ²/(m − n)` when it exceeds 1; and the Cramér–Rao bound of the same problem for edge points
-//!   of a given noise (`crb_sigma_px`), with the nuisance unknowns free and held.
+//!   variance factor `χ²/(m − n)` when it exceeds 1; and the Cramér–Rao bound of the same
+//!   problem for edge points of a given noise (`crb_sigma_px`), with the nuisance unknowns free
+//!   and held.
 //!
 //! The encoders are metric and exact, so the scale comes from the mechanism: a wrong width
 //! (edge bias, radius) or focal length moves every bar's depth in a way the closed kinematic
@@ -34,7 +36,6 @@ use legcal_lsq::{numeric_jacobian, solve, Options as SolverOptions, Report};
 use legcal_model::{bar_axis, direct, limb_plane_normals, LegGeometry, Params, Side};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix2, Translation3, UnitQuaternion};
 use nalgebra::{Vector2, Vector3};
-
 use serde::Serialize;
 
 /// The unknowns, in the order of the full vector.
