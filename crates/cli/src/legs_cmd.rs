@@ -251,7 +251,19 @@ pub fn second_look(
         legs: config.legs.geometry(),
         cam_from_base: refined.cam_from_base,
     };
-    let Ok(again) = measure_dataset(dataset, &prior, &retry, camera, overlays) else {
+    // The second look's overlays go to a folder of their own; those of the photos it replaces
+    // are moved over the first look's.
+    let second_dir = overlays.map(|(dir, extension)| (dir.join("second-look"), extension));
+    let measured_again = measure_dataset(
+        dataset,
+        &prior,
+        &retry,
+        camera,
+        second_dir
+            .as_ref()
+            .map(|(dir, extension)| (dir.as_path(), *extension)),
+    );
+    let Ok(again) = measured_again else {
         return look;
     };
     let mut replaced = Vec::new();
@@ -278,6 +290,17 @@ pub fn second_look(
                 measured.photos.push(photo);
             }
         }
+    }
+    if let (Some((dir, extension)), Some((second, _))) = (overlays, &second_dir) {
+        for image in look
+            .improved
+            .iter()
+            .filter_map(|l| l.split_once(':').map(|(i, _)| i))
+        {
+            let name = overlay_name(image, extension);
+            let _ = std::fs::rename(second.join(&name), dir.join(&name));
+        }
+        let _ = std::fs::remove_dir_all(second);
     }
     let order = |image: &str| rows.iter().position(|r| r.image == image);
     measured.photos.sort_by_key(|p| order(&p.image));
