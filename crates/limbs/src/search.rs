@@ -17,29 +17,25 @@ use crate::predict::{BarPrediction, Station};
 pub struct Gradient {
     pub width: usize,
     pub height: usize,
-    gx: Vec<f32>,
-    gy: Vec<f32>,
+    /// `(∂x, ∂y)` per pixel, interleaved: a bilinear lookup reads one neighbourhood.
+    g: Vec<[f32; 2]>,
 }
 
 impl Gradient {
     /// Central differences of the image smoothed by a Gaussian of `sigma` px.
     pub fn new(image: &[f32], width: usize, height: usize, sigma: f64) -> Gradient {
         let smooth = blur(image, width, height, sigma);
-        let mut gx = vec![0.0; width * height];
-        let mut gy = vec![0.0; width * height];
+        let mut g = vec![[0.0; 2]; width * height];
         for y in 1..height.saturating_sub(1) {
             for x in 1..width - 1 {
                 let i = y * width + x;
-                gx[i] = 0.5 * (smooth[i + 1] - smooth[i - 1]);
-                gy[i] = 0.5 * (smooth[i + width] - smooth[i - width]);
+                g[i] = [
+                    0.5 * (smooth[i + 1] - smooth[i - 1]),
+                    0.5 * (smooth[i + width] - smooth[i - width]),
+                ];
             }
         }
-        Gradient {
-            width,
-            height,
-            gx,
-            gy,
-        }
+        Gradient { width, height, g }
     }
 
     /// Gradient at `p` (bilinear), zero outside.
@@ -50,13 +46,19 @@ impl Gradient {
         }
         let (a, b) = ((p.x - x) as f32, (p.y - y) as f32);
         let i = y as usize * self.width + x as usize;
-        let mix = |v: &[f32]| {
-            (1.0 - a) * (1.0 - b) * v[i]
-                + a * (1.0 - b) * v[i + 1]
-                + (1.0 - a) * b * v[i + self.width]
-                + a * b * v[i + self.width + 1]
+        let (g00, g10, g01, g11) = (
+            self.g[i],
+            self.g[i + 1],
+            self.g[i + self.width],
+            self.g[i + self.width + 1],
+        );
+        let mix = |k: usize| {
+            (1.0 - a) * (1.0 - b) * g00[k]
+                + a * (1.0 - b) * g10[k]
+                + (1.0 - a) * b * g01[k]
+                + a * b * g11[k]
         };
-        Vector2::new(mix(&self.gx) as f64, mix(&self.gy) as f64)
+        Vector2::new(mix(0) as f64, mix(1) as f64)
     }
 
     /// The two-limb score of one station.
