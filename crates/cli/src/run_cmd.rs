@@ -10,11 +10,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use legcal_camera::{board_pose, detect_one, BoardSpec, DetectionOutcome};
 use legcal_dataset::output::{check_writable, write_file, Overwrite};
 use legcal_dataset::{
-    isometry_of, legs_csv, matrix_of, straightness_csv, AxesFile, BarObservation, CameraFile,
-    I4Config, ParamsFile, Photo, ToolStamp, TruthFile,
+    isometry_of, legs_csv, matrix_of, straightness_csv, AxesFile, CameraFile, I4Config, ParamsFile,
+    Photo, ToolStamp, TruthFile,
 };
-use legcal_identify::{four_step_planned, plan};
-use legcal_model::{Line3, Params, Side, PARAM_NAMES};
+use legcal_identify::{four_step_planned, lock_groups, plan, Reading};
+use legcal_model::{Params, PARAM_NAMES};
 use legcal_refine::{refine, Intrinsics, Options as RefineOptions, Refined, Start};
 use legcal_report::html::{self, ModeRow, ParamRow, PhotoRow, ReportInput};
 use legcal_report::validate::{
@@ -161,34 +161,16 @@ pub fn run(args: &Args) -> Result<Outcome> {
     let config_path = dataset.join("i4.toml");
     let config = I4Config::load(&config_path)?;
     let rows = legs_csv::load(&dataset.join("legs.csv"))?;
-    // The pose sets can be checked from legs.csv alone, before any photo is measured (as if
-    // every bar were seen).
-    let every_bar: Vec<BarObservation> = (0..4)
-        .flat_map(|leg| {
-            Side::BOTH.map(|side| BarObservation {
-                leg,
-                side,
-                axis_in_cam: Line3 {
-                    point: Point3::origin(),
-                    dir: nalgebra::Vector3::z(),
-                },
-                cov: None,
-                edge_rms_px: None,
-                n_points: None,
-                limbs: None,
-            })
-        })
-        .collect();
-    let planned: Vec<Photo> = rows
+    // The pose sets can be checked from legs.csv alone, before any photo is measured.
+    let readings: Vec<Reading> = rows
         .iter()
-        .map(|r| Photo {
-            image: r.image.clone(),
-            q: r.q,
+        .map(|r| Reading {
+            image: &r.image,
+            q: &r.q,
             set: r.set,
-            bars: every_bar.clone(),
         })
         .collect();
-    plan(&planned).with_context(|| {
+    lock_groups(&readings).with_context(|| {
         format!(
             "{}: the pose sets cannot be identified",
             dataset.join("legs.csv").display()

@@ -24,7 +24,7 @@ use legcal_model::Params;
 use nalgebra::Isometry3;
 use serde::Serialize;
 
-pub use plan::{plan, LockGroup, Plan, LOCK_TOLERANCE_M};
+pub use plan::{lock_groups, plan, LockGroup, Plan, Reading, LOCK_TOLERANCE_M};
 
 /// Why the identification cannot run on these observations. Each variant names the actuator,
 /// photos or quantity at fault.

@@ -38,6 +38,99 @@ fn leg_seen(photo: &Photo, leg: usize) -> bool {
         .any(|&side| photo.bar(leg, side).is_some())
 }
 
+/// What the pose-set checks need of a photo: its name, encoder readings and set.
+#[derive(Clone, Copy, Debug)]
+pub struct Reading<'a> {
+    pub image: &'a str,
+    pub q: &'a [f64; 4],
+    pub set: PoseSet,
+}
+
+/// The locked groups of every actuator from the encoder readings and sets alone: the checks of
+/// `legs.csv` that need no photo measured (a set missing, of one photo, or not locked).
+pub fn lock_groups(readings: &[Reading]) -> Result<(Vec<LockGroup>, Vec<Warning>), IdentifyError> {
+    let mut groups = Vec::new();
+    let mut warnings = Vec::new();
+    for actuator in 0..4 {
+        let (set_groups, warning) = actuator_groups(actuator, readings)?;
+        groups.extend(set_groups);
+        warnings.extend(warning);
+    }
+    Ok((groups, warnings))
+}
+
+/// The locked groups of one actuator (0-based), and a warning when its set holds several lock
+/// positions.
+fn actuator_groups(
+    actuator: usize,
+    photos: &[Reading],
+) -> Result<(Vec<LockGroup>, Option<Warning>), IdentifyError> {
+    let set = PoseSet::Lock(actuator);
+    let mut members: Vec<usize> = (0..photos.len())
+        .filter(|&i| photos[i].set == set)
+        .collect();
+    if members.is_empty() {
+        return Err(IdentifyError::NoLockSet {
+            actuator: actuator + 1,
+        });
+    }
+    members.sort_by(|&a, &b| photos[a].q[actuator].total_cmp(&photos[b].q[actuator]));
+    // Split the sorted readings wherever two neighbours differ by more than the tolerance.
+    let mut set_groups: Vec<Vec<usize>> = Vec::new();
+    for &i in &members {
+        match set_groups.last_mut() {
+            Some(group)
+                if (photos[i].q[actuator] - photos[group[0]].q[actuator]).abs()
+                    <= LOCK_TOLERANCE_M =>
+            {
+                group.push(i)
+            }
+            _ => set_groups.push(vec![i]),
+        }
+    }
+    let q = |i: usize| photos[i].q[actuator];
+    if members.len() == 1 {
+        return Err(IdentifyError::LockSetTooSmall {
+            actuator: actuator + 1,
+            image: photos[members[0]].image.to_string(),
+        });
+    }
+    if let Some(alone) = set_groups.iter().find(|g| g.len() == 1) {
+        let low = q(members[0]);
+        let high = q(members[members.len() - 1]);
+        return Err(IdentifyError::LockNotHeld {
+            actuator: actuator + 1,
+            image: photos[alone[0]].image.to_string(),
+            q: q(alone[0]),
+            low,
+            high,
+            positions: set_groups.len(),
+        });
+    }
+    let warning = (set_groups.len() > 1).then(|| {
+        Warning::general(format!(
+            "set lock{} holds actuator {} at {} positions ({}); each is used as its own locked group",
+            actuator + 1,
+            actuator + 1,
+            set_groups.len(),
+            set_groups
+                .iter()
+                .map(|g| format!("q{} = {:.6} m × {}", actuator + 1, q(g[0]), g.len()))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
+    });
+    let groups = set_groups
+        .into_iter()
+        .map(|group| LockGroup {
+            actuator,
+            q_locked: group.iter().map(|&i| q(i)).sum::<f64>() / group.len() as f64,
+            photos: group,
+        })
+        .collect();
+    Ok((groups, warning))
+}
+
 /// Forms the locked groups and checks that every step has what it needs.
 pub fn plan(photos: &[Photo]) -> Result<(Plan, Vec<Warning>), IdentifyError> {
     let mut warnings = Vec::new();
@@ -59,67 +152,22 @@ pub fn plan(photos: &[Photo]) -> Result<(Plan, Vec<Warning>), IdentifyError> {
         }
     }
 
+    let readings: Vec<Reading> = photos
+        .iter()
+        .map(|p| Reading {
+            image: &p.image,
+            q: &p.q,
+            set: p.set,
+        })
+        .collect();
     let mut groups = Vec::new();
     for actuator in 0..4 {
-        let set = PoseSet::Lock(actuator);
-        let mut members: Vec<usize> = (0..photos.len())
-            .filter(|&i| photos[i].set == set)
-            .collect();
-        if members.is_empty() {
-            return Err(IdentifyError::NoLockSet {
-                actuator: actuator + 1,
-            });
-        }
-        members.sort_by(|&a, &b| photos[a].q[actuator].total_cmp(&photos[b].q[actuator]));
-        // Split the sorted readings wherever two neighbours differ by more than the tolerance.
-        let mut set_groups: Vec<Vec<usize>> = Vec::new();
-        for &i in &members {
-            match set_groups.last_mut() {
-                Some(group)
-                    if (photos[i].q[actuator] - photos[group[0]].q[actuator]).abs()
-                        <= LOCK_TOLERANCE_M =>
-                {
-                    group.push(i)
-                }
-                _ => set_groups.push(vec![i]),
-            }
-        }
-        let q = |i: usize| photos[i].q[actuator];
-        if members.len() == 1 {
-            return Err(IdentifyError::LockSetTooSmall {
-                actuator: actuator + 1,
-                image: photos[members[0]].image.clone(),
-            });
-        }
-        if let Some(alone) = set_groups.iter().find(|g| g.len() == 1) {
-            let low = q(members[0]);
-            let high = q(members[members.len() - 1]);
-            return Err(IdentifyError::LockNotHeld {
-                actuator: actuator + 1,
-                image: photos[alone[0]].image.clone(),
-                q: q(alone[0]),
-                low,
-                high,
-                positions: set_groups.len(),
-            });
-        }
-        if set_groups.len() > 1 {
-            warnings.push(Warning::general(format!(
-                "set lock{} holds actuator {} at {} positions ({}); each is used as its own locked group",
-                actuator + 1,
-                actuator + 1,
-                set_groups.len(),
-                set_groups
-                    .iter()
-                    .map(|g| format!("q{} = {:.6} m × {}", actuator + 1, q(g[0]), g.len()))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )));
-        }
+        let (set_groups, warning) = actuator_groups(actuator, &readings)?;
+        warnings.extend(warning);
         for group in set_groups {
-            let q_locked = group.iter().map(|&i| q(i)).sum::<f64>() / group.len() as f64;
             for side in Side::BOTH {
                 let seen: Vec<usize> = group
+                    .photos
                     .iter()
                     .copied()
                     .filter(|&i| photos[i].bar(actuator, side).is_some())
@@ -127,18 +175,18 @@ pub fn plan(photos: &[Photo]) -> Result<(Plan, Vec<Warning>), IdentifyError> {
                 if seen.len() < 2 {
                     return Err(IdentifyError::TooFewBarsInGroup {
                         actuator: actuator + 1,
-                        q_locked,
+                        q_locked: group.q_locked,
                         side: side.sign() as i8,
                         seen: seen.len(),
-                        images: group.iter().map(|&i| photos[i].image.clone()).collect(),
+                        images: group
+                            .photos
+                            .iter()
+                            .map(|&i| photos[i].image.clone())
+                            .collect(),
                     });
                 }
             }
-            groups.push(LockGroup {
-                actuator,
-                q_locked,
-                photos: group,
-            });
+            groups.push(group);
         }
     }
 
