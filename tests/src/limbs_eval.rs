@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use legcal_dataset::{legs_csv, I4Config};
+use legcal_dataset::{legs_csv, BarObservation, I4Config};
 use legcal_lens::Camera;
 use legcal_limbs::{measure_photo, PhotoMeasurement, Prior, SearchRange};
 use legcal_model::Side;
@@ -198,18 +198,7 @@ pub fn evaluate(
     let mut measured = Vec::with_capacity(results.len());
     for (image, result) in results {
         let result = result.map_err(|e| format!("{image}: {e}"))?;
-        let bars = result
-            .bars
-            .iter()
-            .map(|b| MeasuredBar {
-                leg: b.leg,
-                side: b.side,
-                u: b.u,
-                point: b.point,
-                covariance: b.covariance,
-                limb_normals: b.limbs.iter().map(|l| l.normal).collect(),
-            })
-            .collect();
+        let bars = result.bars.iter().map(|b| b.observation()).collect();
         measured.push((image, bars));
     }
     let mut report = compare(dataset, camera, &measured)?;
@@ -219,49 +208,20 @@ pub fn evaluate(
     Ok(report)
 }
 
-/// One bar as measured, from the limb stage or from an `axes.json`.
-struct MeasuredBar {
-    leg: usize,
-    side: Side,
-    u: Vector3<f64>,
-    point: Vector3<f64>,
-    covariance: nalgebra::Matrix6<f64>,
-    limb_normals: Vec<Vector3<f64>>,
-}
-
-/// The bars of an `axes.json` (as `legcal legs` or `legcal run` wrote them) against the truth;
-/// bars without a covariance count with an infinite one.
+/// The bars of an `axes.json` (as `legcal legs` or `legcal run` wrote them) against the truth.
 pub fn evaluate_axes(
     dataset: &Path,
     camera: &Camera,
     photos: &[legcal_dataset::Photo],
 ) -> Result<LimbReport, String> {
     let rows = legs_csv::load(&dataset.join("legs.csv")).map_err(|e| e.to_string())?;
-    let measured: Vec<(String, Vec<MeasuredBar>)> = rows
+    let measured: Vec<(String, Vec<BarObservation>)> = rows
         .iter()
         .map(|row| {
             let bars = photos
                 .iter()
                 .find(|p| p.image == row.image)
-                .map(|p| {
-                    p.bars
-                        .iter()
-                        .map(|b| MeasuredBar {
-                            leg: b.leg,
-                            side: b.side,
-                            u: b.axis_in_cam.dir,
-                            point: b.axis_in_cam.point.coords,
-                            covariance: b
-                                .cov
-                                .unwrap_or_else(|| nalgebra::Matrix6::identity() * 1e30),
-                            limb_normals: b
-                                .limbs
-                                .as_ref()
-                                .map(|l| l.iter().map(|l| l.normal).collect())
-                                .unwrap_or_default(),
-                        })
-                        .collect()
-                })
+                .map(|p| p.bars.clone())
                 .unwrap_or_default();
             (row.image.clone(), bars)
         })
@@ -271,11 +231,12 @@ pub fn evaluate_axes(
     Ok(report)
 }
 
-/// The measured bars of each photo against `truth-limbs.json`.
+/// The measured bars of each photo against `truth-limbs.json`; bars without a covariance
+/// count with an infinite one.
 fn compare(
     dataset: &Path,
     camera: &Camera,
-    results: &[(String, Vec<MeasuredBar>)],
+    results: &[(String, Vec<BarObservation>)],
 ) -> Result<LimbReport, String> {
     let limbs: LimbsFile = serde_json::from_str(
         &std::fs::read_to_string(dataset.join("truth-limbs.json")).map_err(|e| e.to_string())?,
@@ -301,16 +262,17 @@ fn compare(
                 }
             }
             let Some(bar) = found else { continue };
+            let (u, point) = (bar.axis_in_cam.dir, bar.axis_in_cam.point.coords);
             // Association: the measured axis must be nearer its own true axis than any other,
             // compared where the image pins them down (the direction of X0 from the centre;
             // the depth is the weak direction).
             let ray = |p: &Vector3<f64>| p / p.z;
-            let own = (ray(&bar.point) - ray(&Vector3::from(bar_truth.point))).norm();
+            let own = (ray(&point) - ray(&Vector3::from(bar_truth.point))).norm();
             let nearest_other = truth_photo
                 .bars
                 .iter()
                 .filter(|o| !(o.leg == bar_truth.leg && o.side == bar_truth.side))
-                .map(|o| (ray(&bar.point) - ray(&Vector3::from(o.point))).norm())
+                .map(|o| (ray(&point) - ray(&Vector3::from(o.point))).norm())
                 .fold(f64::INFINITY, f64::min);
             if nearest_other < own {
                 if std::env::var("LEGCAL_DEBUG").is_ok() {
@@ -326,8 +288,10 @@ fn compare(
             for limb_truth in &bar_truth.limbs {
                 let tn = Vector3::from(limb_truth.normal);
                 let fitted = bar
-                    .limb_normals
+                    .limbs
                     .iter()
+                    .flatten()
+                    .map(|l| &l.normal)
                     .max_by(|a, b| a.dot(&tn).total_cmp(&b.dot(&tn)));
                 if let Some(fitted) = fitted {
                     let offsets = limb_offsets(camera, fitted, limb_truth);
@@ -344,7 +308,7 @@ fn compare(
                     report.limb_offsets_px.extend(offsets);
                 }
             }
-            let (lateral, direction, depth, tilt) = axis_errors(bar_truth, &bar.u, &bar.point);
+            let (lateral, direction, depth, tilt) = axis_errors(bar_truth, &u, &point);
             if std::env::var("LEGCAL_DEBUG").is_ok() && lateral.abs() > 0.1e-3 {
                 eprintln!(
                     "{image}: leg {} side {:+} lateral error {:.3} mm, visible {:.2}",
@@ -369,7 +333,10 @@ fn compare(
                 j[(2, 3 + k)] = e_dep[k];
                 j[(3, k)] = e_dep[k];
             }
-            let cov4 = j * bar.covariance * j.transpose();
+            let covariance = bar
+                .cov
+                .unwrap_or_else(|| nalgebra::Matrix6::identity() * 1e30);
+            let cov4 = j * covariance * j.transpose();
             let e = nalgebra::Vector4::new(lateral, direction, depth, tilt);
             let m2 = cov4
                 .try_inverse()

@@ -5,12 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use legcal_dataset::output::{check_writable, write_file, Overwrite};
-use legcal_dataset::{
-    legs_csv, AxesFile, BarObservation, CameraFile, I4Config, LimbObservation, Photo, ToolStamp,
-};
+use legcal_dataset::{legs_csv, AxesFile, CameraFile, I4Config, Photo, ToolStamp};
 use legcal_limbs::{measure_photo, Prior, SearchRange};
-use legcal_model::Line3;
-use nalgebra::Point3;
 use rayon::prelude::*;
 
 use crate::Outcome;
@@ -427,28 +423,7 @@ fn measure_row(
             warnings.push(format!("{}: overlay not written ({e})", name.display()));
         }
     }
-    let bars = measured
-        .bars
-        .iter()
-        .map(|b| BarObservation {
-            leg: b.leg,
-            side: b.side,
-            axis_in_cam: Line3 {
-                point: Point3::from(b.point),
-                dir: b.u,
-            },
-            cov: Some(b.covariance),
-            edge_rms_px: Some(b.edge_rms_px),
-            n_points: Some(b.n_points as u64),
-            limbs: Some(b.limbs.clone().map(|l| LimbObservation {
-                normal: l.normal,
-                cov: l.covariance,
-                ends: l.ends,
-                n_points: l.points_used as u64,
-                rms_px: l.rms_px,
-            })),
-        })
-        .collect();
+    let bars = measured.bars.iter().map(|b| b.observation()).collect();
     PhotoOutcome {
         photo: Some(Photo {
             image: row.image.clone(),

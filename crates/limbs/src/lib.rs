@@ -61,6 +61,30 @@ pub struct BarMeasurement {
     pub n_points: usize,
 }
 
+impl BarMeasurement {
+    /// The bar as `axes.json` holds it: axis, covariance, edge figures and both limb lines.
+    pub fn observation(&self) -> legcal_dataset::BarObservation {
+        legcal_dataset::BarObservation {
+            leg: self.leg,
+            side: self.side,
+            axis_in_cam: legcal_model::Line3 {
+                point: nalgebra::Point3::from(self.point),
+                dir: self.u,
+            },
+            cov: Some(self.covariance),
+            edge_rms_px: Some(self.edge_rms_px),
+            n_points: Some(self.n_points as u64),
+            limbs: Some(self.limbs.clone().map(|l| legcal_dataset::LimbObservation {
+                normal: l.normal,
+                cov: l.covariance,
+                ends: l.ends,
+                n_points: l.points_used as u64,
+                rms_px: l.rms_px,
+            })),
+        }
+    }
+}
+
 /// What one photo gave.
 #[derive(Clone, Debug, Default)]
 pub struct PhotoMeasurement {
