@@ -9,6 +9,7 @@ use legcal_camera::{run, BoardSpec, CalibrationOptions, CameraRun};
 use legcal_dataset::camera_file::{
     BoardRecord, IntrinsicsStd, ProjectionUncertainty, SkippedRecord, ViewRecord,
 };
+use legcal_dataset::config::BoardConfig;
 use legcal_dataset::output::{check_writable, write_file, Overwrite};
 use legcal_dataset::{CameraFile, I4Config, ToolStamp};
 
@@ -84,11 +85,16 @@ fn board_of(args: &Args) -> Result<BoardSpec> {
             args.config.as_deref().unwrap_or(Path::new("")).display()
         );
     };
-    Ok(BoardSpec {
+    Ok(board_spec(&board))
+}
+
+/// The detector's board for an i4.toml board (`[calibration_board]`, `[plate_board]`).
+pub fn board_spec(board: &BoardConfig) -> BoardSpec {
+    BoardSpec {
         cols: board.inner_corners[0],
         rows: board.inner_corners[1],
         square: board.square,
-    })
+    }
 }
 
 pub fn run_command(args: &Args) -> Result<Outcome> {

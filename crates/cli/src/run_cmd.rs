@@ -191,11 +191,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
         .transpose()?;
     let board = match (&args.camera, &config.calibration_board) {
         (Some(_), _) => None,
-        (None, Some(b)) => Some(BoardSpec {
-            cols: b.inner_corners[0],
-            rows: b.inner_corners[1],
-            square: b.square,
-        }),
+        (None, Some(b)) => Some(camera_cmd::board_spec(b)),
         (None, None) => bail!(
             "{}: no [calibration_board]: add it (inner_corners, square) to calibrate from {}/camera, or pass --camera camera.json",
             config_path.display(),
@@ -364,11 +360,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
     let models: Vec<(&str, Params)> = posed.iter().map(|(n, p, _)| (*n, *p)).collect();
     let sightings = match &config.plate_board {
         Some(b) => stages.time("plate board", || {
-            let spec = BoardSpec {
-                cols: b.inner_corners[0],
-                rows: b.inner_corners[1],
-                square: b.square,
-            };
+            let spec = camera_cmd::board_spec(b);
             Ok(plate_board_sightings(&dataset, &photos, &spec, &camera))
         })?,
         None => Vec::new(),
