@@ -272,7 +272,7 @@ pub fn second_look(
                     photo.bars.len(),
                     old.bars.len()
                 ));
-                replaced.push(format!("{}:", photo.image));
+                replaced.push(photo.image.clone());
                 *old = photo;
             }
             Some(_) => {}
@@ -282,17 +282,13 @@ pub fn second_look(
                     photo.image,
                     photo.bars.len()
                 ));
-                replaced.push(format!("{}:", photo.image));
+                replaced.push(photo.image.clone());
                 measured.photos.push(photo);
             }
         }
     }
     if let (Some((dir, extension)), Some((second, _))) = (overlays, &second_dir) {
-        for image in look
-            .improved
-            .iter()
-            .filter_map(|l| l.split_once(':').map(|(i, _)| i))
-        {
+        for image in &replaced {
             let name = overlay_name(image, extension);
             let _ = std::fs::rename(second.join(&name), dir.join(&name));
         }
@@ -300,7 +296,13 @@ pub fn second_look(
     }
     let order = |image: &str| rows.iter().position(|r| r.image == image);
     measured.photos.sort_by_key(|p| order(&p.image));
-    let is_replaced = |w: &String| replaced.iter().any(|image| w.starts_with(image.as_str()));
+    // Warnings name their photo first: "legs/0001.png: …".
+    let is_replaced = |w: &String| {
+        replaced.iter().any(|image| {
+            w.strip_prefix(image.as_str())
+                .is_some_and(|rest| rest.starts_with(':'))
+        })
+    };
     measured.warnings.retain(|w| !is_replaced(w));
     measured
         .warnings
