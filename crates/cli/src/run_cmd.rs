@@ -232,10 +232,11 @@ pub fn run(args: &Args) -> Result<Outcome> {
     check_every_leg_seen(&photos, &dataset)?;
 
     // 3. The four steps.
-    let four = stages.time("four steps", || {
+    let (four, first_plan_warnings) = stages.time("four steps", || {
         let (plan, plan_warnings) = plan(&photos).context("cannot identify from the leg photos")?;
-        warnings.extend(plan_warnings.iter().map(|w| w.to_string()));
-        four_step_planned(&photos, &plan).context("the paper's four steps failed on the leg photos")
+        let four = four_step_planned(&photos, &plan)
+            .context("the paper's four steps failed on the leg photos")?;
+        Ok((four, plan_warnings))
     })?;
 
     // 4. Refinement: the chosen treatment of the intrinsics, and the other two for the report.
@@ -293,10 +294,9 @@ pub fn run(args: &Args) -> Result<Outcome> {
     // What the limb stage finally gave: axes.json, and its warnings.
     let axes_file = AxesFile::from_photos(&photos, Some(ToolStamp::of_this_process()));
     let (photos, axes_warnings) = axes_file.check(&outputs.axes, Some(&rows))?;
-    measured
-        .excluded
-        .retain(|image| !photos.iter().any(|p| &p.image == image));
-    measured.bars_found = photos.iter().map(|p| p.bars.len()).sum();
+    // The bars missing from each photo, as the second look left them.
+    let plan_warnings = plan(&photos).map_or(first_plan_warnings, |(_, w)| w);
+    warnings.extend(plan_warnings.iter().map(|w| w.to_string()));
     warnings.extend(measured.warnings.iter().cloned());
     warnings.extend(
         axes_warnings
