@@ -69,33 +69,49 @@ impl Gradient {
 }
 
 fn blur(image: &[f32], width: usize, height: usize, sigma: f64) -> Vec<f32> {
-    let radius = (3.0 * sigma).ceil() as i64;
-    let kernel: Vec<f32> = (-radius..=radius)
-        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp() as f32)
+    let radius = (3.0 * sigma).ceil() as usize;
+    let kernel: Vec<f32> = (0..=2 * radius)
+        .map(|i| {
+            let d = i as f64 - radius as f64;
+            (-(d * d) / (2.0 * sigma * sigma)).exp() as f32
+        })
         .collect();
     let total: f32 = kernel.iter().sum();
     let kernel: Vec<f32> = kernel.iter().map(|k| k / total).collect();
-    // One separable pass along x or y, borders clamped.
-    let pass = |source: &[f32], along_x: bool| -> Vec<f32> {
-        let mut out = vec![0.0; width * height];
-        for y in 0..height {
-            for x in 0..width {
-                let mut sum = 0.0;
-                for (k, w) in kernel.iter().enumerate() {
-                    let offset = k as i64 - radius;
-                    let i = if along_x {
-                        y * width + (x as i64 + offset).clamp(0, width as i64 - 1) as usize
-                    } else {
-                        (y as i64 + offset).clamp(0, height as i64 - 1) as usize * width + x
-                    };
-                    sum += w * source[i];
+    // Separable passes, borders clamped; every pixel sums its taps in kernel order.
+    // Along x, row by row: the interior without the clamp.
+    let mut across = vec![0.0; width * height];
+    for (row, out) in image
+        .chunks_exact(width)
+        .zip(across.chunks_exact_mut(width))
+    {
+        for (x, value) in out.iter_mut().enumerate() {
+            let mut sum = 0.0;
+            if x >= radius && x + radius < width {
+                for (w, v) in kernel.iter().zip(&row[x - radius..=x + radius]) {
+                    sum += w * v;
                 }
-                out[y * width + x] = sum;
+            } else {
+                for (k, w) in kernel.iter().enumerate() {
+                    let i = (x + k).saturating_sub(radius).min(width - 1);
+                    sum += w * row[i];
+                }
+            }
+            *value = sum;
+        }
+    }
+    // Along y: whole rows at a time (the same per-pixel order, over contiguous memory).
+    let mut out = vec![0.0; width * height];
+    for (y, target) in out.chunks_exact_mut(width).enumerate() {
+        for (k, w) in kernel.iter().enumerate() {
+            let source = (y + k).saturating_sub(radius).min(height - 1);
+            let row = &across[source * width..(source + 1) * width];
+            for (t, v) in target.iter_mut().zip(row) {
+                *t += w * v;
             }
         }
-        out
-    };
-    pass(&pass(image, true), false)
+    }
+    out
 }
 
 /// A rigid motion of the image plane (rotation about `pivot`, then a shift) with an offset
