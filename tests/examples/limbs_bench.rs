@@ -51,6 +51,48 @@ fn main() {
         .sum();
     let measure = started.elapsed().as_secs_f64();
     let threads = rayon::current_num_threads();
+    // The parts, one photo after another on one core: the gradients, the search, the rest
+    // (edge profiles, limb lines, axes).
+    let sample: Vec<usize> = (0..rows.len()).step_by(4).collect();
+    let (mut gradients, mut search, mut whole) = (0.0, 0.0, 0.0);
+    for &i in &sample {
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let started = Instant::now();
+        let gradient = legcal_limbs::search::Gradient::new(&photos[i], w, h, 1.0);
+        let broad = legcal_limbs::search::Gradient::new(&photos[i], w, h, 2.5);
+        gradients += started.elapsed().as_secs_f64();
+        let Ok(predicted) = legcal_limbs::predict::predict(&camera, &prior, &rows[i].q) else {
+            continue;
+        };
+        let started = Instant::now();
+        let centre = nalgebra::Vector2::new(camera.cx, camera.cy);
+        let _ = legcal_limbs::search::locate(
+            &gradient,
+            &broad,
+            &predicted,
+            &SearchRange::default(),
+            centre,
+        );
+        search += started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        let _ = measure_photo(
+            &photos[i],
+            &camera,
+            &prior,
+            &rows[i].q,
+            &SearchRange::default(),
+        );
+        whole += started.elapsed().as_secs_f64();
+    }
+    let per = |t: f64| t / sample.len() as f64 * 1e3;
+    println!(
+        "one core, {} photos: {:.0} ms per photo: gradients {:.0} ms, search {:.0} ms, edges and axes {:.0} ms",
+        sample.len(),
+        per(whole),
+        per(gradients),
+        per(search),
+        per(whole - gradients - search)
+    );
     println!(
         "{} photos, {bars} bars, {threads} threads: decode {decode:.2} s, limb stage {measure:.2} s ({:.0} ms per photo per core), ratio {:.0}",
         rows.len(),
