@@ -18,7 +18,7 @@
 
 use std::sync::OnceLock;
 
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 
 fn normal_cdf(z: f64) -> f64 {
     0.5 * erfc(-z / std::f64::consts::SQRT_2)
@@ -114,13 +114,16 @@ fn sharp_blur(t: f64, s: f64) -> f64 {
         .sum()
 }
 
-fn table_value(t: f64, s: f64) -> f64 {
+/// `T(t, s)` and its slopes `∂T/∂t`, `∂T/∂s` (those of the bilinear interpolant).
+fn table_value(t: f64, s: f64) -> [f64; 3] {
     let table = sqrt_table();
+    let inside_s = (S_MIN..=S_MAX).contains(&s);
     let s = s.clamp(S_MIN, S_MAX);
     if t.abs() >= T_MAX {
-        return 0.0;
+        return [0.0; 3];
     }
-    let fs = (s.ln() - S_MIN.ln()) / (S_MAX.ln() - S_MIN.ln()) * S_STEPS as f64;
+    let span = S_MAX.ln() - S_MIN.ln();
+    let fs = (s.ln() - S_MIN.ln()) / span * S_STEPS as f64;
     let ft = (t + T_MAX) / (2.0 * T_MAX) * T_STEPS as f64;
     let (ks, kt) = (
         (fs.floor() as usize).min(S_STEPS - 1),
@@ -128,8 +131,21 @@ fn table_value(t: f64, s: f64) -> f64 {
     );
     let (a, b) = (fs - ks as f64, ft - kt as f64);
     let at = |k: usize, i: usize| table.values[k * (T_STEPS + 1) + i];
-    (1.0 - a) * ((1.0 - b) * at(ks, kt) + b * at(ks, kt + 1))
-        + a * ((1.0 - b) * at(ks + 1, kt) + b * at(ks + 1, kt + 1))
+    let (v00, v01, v10, v11) = (
+        at(ks, kt),
+        at(ks, kt + 1),
+        at(ks + 1, kt),
+        at(ks + 1, kt + 1),
+    );
+    let (low, high) = ((1.0 - b) * v00 + b * v01, (1.0 - b) * v10 + b * v11);
+    let value = (1.0 - a) * low + a * high;
+    let d_t = ((1.0 - a) * (v01 - v00) + a * (v11 - v10)) * T_STEPS as f64 / (2.0 * T_MAX);
+    let d_s = if inside_s {
+        (high - low) * S_STEPS as f64 / (span * s)
+    } else {
+        0.0
+    };
+    [value, d_t, d_s]
 }
 
 /// 12-point Gauss–Legendre nodes and weights on [−1, 1].
@@ -142,52 +158,86 @@ const GL12: [(f64, f64); 6] = [
     (0.981_560_634_246_719, 0.047_175_336_386_512),
 ];
 
-/// `∫_{−1}^{ξa} √(1 − ξ²) φ((t − ξ)/s)/s dξ`, with `ξ = −1 + v²` (smooth in `v`).
-fn sliver(t: f64, s: f64, xi_a: f64) -> f64 {
+/// `∫_{−1}^{ξa} √(1 − ξ²) φ((t − ξ)/s)/s dξ`, with `ξ = −1 + v²` (smooth in `v`), and its
+/// slopes in `t` and `s` (the kernel's: `∂K/∂t = −z K / s`, `∂K/∂s = (z² − 1) K / s` with
+/// `z = (t − ξ)/s`).
+fn sliver(t: f64, s: f64, xi_a: f64) -> [f64; 3] {
     let top = (1.0 + xi_a).max(0.0).sqrt();
     // Nothing to integrate, or the kernel is more than 7 widths from the sliver.
     if top <= 0.0 || t > xi_a + 7.0 * s || t < -1.0 - 7.0 * s {
-        return 0.0;
+        return [0.0; 3];
     }
     let half = top / 2.0;
-    let mut sum = 0.0;
+    let mut sum = [0.0; 3];
     for (node, weight) in GL12 {
         for v in [half * (1.0 - node), half * (1.0 + node)] {
             let xi = -1.0 + v * v;
-            sum +=
-                weight * 2.0 * v * v * (2.0 - v * v).max(0.0).sqrt() * normal_pdf((t - xi) / s) / s;
+            let z = (t - xi) / s;
+            let kernel = weight * 2.0 * v * v * (2.0 - v * v).max(0.0).sqrt() * normal_pdf(z) / s;
+            sum[0] += kernel;
+            sum[1] -= kernel * z / s;
+            sum[2] += kernel * (z * z - 1.0) / s;
         }
     }
-    sum * half
+    sum.map(|v| v * half)
 }
 
-/// `∫_{a}^{b} ξ φ((t − ξ)/s)/s dξ`.
-fn blurred_linear(t: f64, s: f64, a: f64, b: f64) -> f64 {
+/// `∫_{a}^{b} ξ φ((t − ξ)/s)/s dξ` and its slopes in `t` and `s`.
+fn blurred_linear(t: f64, s: f64, a: f64, b: f64) -> [f64; 3] {
     let (za, zb) = ((a - t) / s, (b - t) / s);
-    t * (normal_cdf(zb) - normal_cdf(za)) + s * (normal_pdf(za) - normal_pdf(zb))
+    let (pa, pb) = (normal_pdf(za), normal_pdf(zb));
+    let mass = normal_cdf(zb) - normal_cdf(za);
+    [
+        t * mass + s * (pa - pb),
+        mass + (a * pa - b * pb) / s,
+        pa * (1.0 + za * a / s) - pb * (1.0 + zb * b / s),
+    ]
 }
 
 /// The four blurred basis functions at `x`: background left, background right, a uniform
 /// (ambient) silhouette, and the Lambert term `max(0, sin θ·ξ + cos θ·√(1 − ξ²))` of a light at
 /// angle `θ` from the viewing direction in the bar's cross-section (clamped where the
-/// surface turns away from the light).
-fn basis(x: f64, c: f64, w: f64, sigma: f64, theta: f64) -> [f64; 4] {
+/// surface turns away from the light); and their derivatives, `d[k][j] = ∂ basis_j / ∂ p_k`
+/// for `p = (c, w, σ, θ)`.
+fn basis(x: f64, c: f64, w: f64, sigma: f64, theta: f64) -> ([f64; 4], [[f64; 4]; 4]) {
     let (a, b) = (c - w, c + w);
-    let left = normal_cdf((a - x) / sigma);
-    let right = normal_cdf((x - b) / sigma);
+    let (z_left, z_right) = ((a - x) / sigma, (x - b) / sigma);
+    let left = normal_cdf(z_left);
+    let right = normal_cdf(z_right);
     let inside = 1.0 - left - right;
+    let (p_left, p_right) = (normal_pdf(z_left) / sigma, normal_pdf(z_right) / sigma);
+    let d_left = [p_left, -p_left, -p_left * z_left, 0.0];
+    let d_right = [-p_right, -p_right, -p_right * z_right, 0.0];
     let (t, s) = ((x - c) / w, sigma / w);
     let (sin, cos) = theta.sin_cos();
-    let lambert = if theta >= 0.0 {
+    let table = table_value(t, s);
+    // The lit part of the half-disc: `linear` is ∫ ξ K, `root` ∫ √(1 − ξ²) K over it, each
+    // with its slopes in (t, s).
+    let (linear, root) = if theta >= 0.0 {
         // Lit over [−cos θ, 1].
-        let xi0 = -cos;
-        sin * blurred_linear(t, s, xi0, 1.0) + cos * (table_value(t, s) - sliver(t, s, xi0))
+        let cut = sliver(t, s, -cos);
+        (
+            blurred_linear(t, s, -cos, 1.0),
+            [0, 1, 2].map(|k| table[k] - cut[k]),
+        )
     } else {
         // Lit over [−1, cos θ]: the mirror image.
-        let xi1 = cos;
-        sin * blurred_linear(t, s, -1.0, xi1) + cos * (table_value(t, s) - sliver(-t, s, -xi1))
+        let cut = sliver(-t, s, -cos);
+        (
+            blurred_linear(t, s, -1.0, cos),
+            [table[0] - cut[0], table[1] + cut[1], table[2] - cut[2]],
+        )
     };
-    [left, right, inside, lambert]
+    let lambert = sin * linear[0] + cos * root[0];
+    let (l_t, l_s) = (
+        sin * linear[1] + cos * root[1],
+        sin * linear[2] + cos * root[2],
+    );
+    // The lit limit moves with θ where the integrand is zero: only the integrand's derivative.
+    let l_theta = cos * linear[0] - sin * root[0];
+    let d_lambert = [-l_t / w, -(t * l_t + s * l_s) / w, l_s / w, l_theta];
+    let d = std::array::from_fn(|k| [d_left[k], d_right[k], -d_left[k] - d_right[k], d_lambert[k]]);
+    ([left, right, inside, lambert], d)
 }
 
 /// One profile's samples: signed position across the bar (px) and grey level.
@@ -217,88 +267,117 @@ pub struct ProfileFit {
     pub limb_contrast: [f64; 2],
 }
 
-/// Residuals and linear amplitudes for `(c, w, σ)`.
-fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<(DVector<f64>, [f64; 4])> {
-    let n = samples.x.len();
-    let mut design = DMatrix::zeros(n, 4);
-    for (i, &x) in samples.x.iter().enumerate() {
-        let row = basis(x, p[0], p[1], p[2], p[3]);
-        for (k, v) in row.iter().enumerate() {
-            design[(i, k)] = *v;
-        }
+/// The variable-projection problem at one point `(c, w, σ, θ)`: residuals, the linear
+/// amplitudes, and the residuals' exact Jacobian (`jacobian[i][k] = ∂r_i/∂p_k`, Golub–Pereyra:
+/// `∂r/∂p_k = −A_k a − A N⁻¹ (A_kᵀ r − Aᵀ A_k a)` with `A_k = ∂A/∂p_k`, `N = AᵀA`).
+struct Projection {
+    residual: Vec<f64>,
+    amplitudes: [f64; 4],
+    jacobian: Vec<[f64; 4]>,
+}
+
+impl Projection {
+    fn cost(&self) -> f64 {
+        self.residual.iter().map(|r| r * r).sum()
     }
-    let y = DVector::from_column_slice(&samples.value);
+}
+
+fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<Projection> {
+    let n = samples.x.len();
+    let mut rows = Vec::with_capacity(n);
+    let mut slopes = Vec::with_capacity(n);
+    let mut normal = SMatrix::<f64, 4, 4>::zeros();
+    let mut rhs = SVector::<f64, 4>::zeros();
+    for (&x, &y) in samples.x.iter().zip(&samples.value) {
+        let (row, d) = basis(x, p[0], p[1], p[2], p[3]);
+        let v = SVector::<f64, 4>::from(row);
+        normal += v * v.transpose();
+        rhs += v * y;
+        rows.push(v);
+        slopes.push(d);
+    }
     // Small ridge: keeps the amplitudes defined when a basis function is nearly absent.
-    let mut normal = design.transpose() * &design;
     for k in 0..4 {
         normal[(k, k)] += 1e-9 * (1.0 + normal[(k, k)]);
     }
-    let amplitudes = normal.cholesky()?.solve(&(design.transpose() * &y));
-    let residual = y - design * &amplitudes;
-    Some((residual, std::array::from_fn(|k| amplitudes[k])))
+    let solver = normal.cholesky()?;
+    let amplitudes = solver.solve(&rhs);
+    let residual: Vec<f64> = rows
+        .iter()
+        .zip(&samples.value)
+        .map(|(v, y)| y - v.dot(&amplitudes))
+        .collect();
+    // d_k = A_k a per sample; g_k = N⁻¹ (A_kᵀ r − Aᵀ d_k).
+    let mut moved = vec![[0.0; 4]; n];
+    let mut g = [SVector::<f64, 4>::zeros(); 4];
+    for i in 0..n {
+        for k in 0..4 {
+            let slope = SVector::<f64, 4>::from(slopes[i][k]);
+            let d = slope.dot(&amplitudes);
+            moved[i][k] = d;
+            g[k] += slope * residual[i] - rows[i] * d;
+        }
+    }
+    let g = g.map(|v| solver.solve(&v));
+    let jacobian = (0..n)
+        .map(|i| std::array::from_fn(|k| -moved[i][k] - rows[i].dot(&g[k])))
+        .collect();
+    Some(Projection {
+        residual,
+        amplitudes: std::array::from_fn(|k| amplitudes[k]),
+        jacobian,
+    })
 }
 
-/// Fits the profile from a start `(c, w)`; the blur `sigma` and light angle `theta` are fitted
-/// too when `fit_shape` is true, else held.
-pub fn fit(
+/// Levenberg–Marquardt over the first `free` of `(c, w, σ, θ)` from `p`, at most `iterations`
+/// steps; the point reached and its projection (each accepted trial's, kept with its
+/// Jacobian, not recomputed).
+fn descend(
     samples: &Samples,
-    c0: f64,
-    w0: f64,
-    sigma0: f64,
-    theta0: f64,
-    fit_shape: bool,
-) -> Option<ProfileFit> {
-    let n = samples.x.len();
-    if n < 12 || w0 <= 0.5 {
-        return None;
-    }
-    let mut p = SVector::<f64, 4>::new(c0, w0, sigma0, theta0);
-    let free = if fit_shape { 4 } else { 2 };
+    mut p: SVector<f64, 4>,
+    free: usize,
+    iterations: usize,
+) -> Option<(SVector<f64, 4>, Projection)> {
     let clamp = |q: &mut SVector<f64, 4>| {
         q[1] = q[1].max(0.6);
         q[2] = q[2].clamp(0.2, 5.0);
         q[3] = q[3].clamp(-1.5, 1.5);
     };
-    // The residuals and amplitudes at the current point: each accepted trial's are kept, not
-    // recomputed.
     let mut at_p = project(samples, &p)?;
-    let mut current = at_p.0.norm_squared();
+    let mut current = at_p.cost();
     let mut lambda = 1e-3;
-    let jacobian =
-        |p: &SVector<f64, 4>, r0: &DVector<f64>, columns: usize| -> Option<DMatrix<f64>> {
-            let mut jac = DMatrix::zeros(n, columns);
-            for k in 0..columns {
-                let h = 1e-4;
-                let mut q = *p;
-                q[k] += h;
-                let (r1, _) = project(samples, &q)?;
-                jac.set_column(k, &((r1 - r0) / h));
+    for _ in 0..iterations {
+        // Normal equations of the free parameters; the held ones get a unit diagonal and no
+        // gradient, so their step is zero.
+        let mut jtj = SMatrix::<f64, 4, 4>::identity();
+        let mut jtr = SVector::<f64, 4>::zeros();
+        for k in 0..free {
+            for l in 0..free {
+                jtj[(k, l)] = at_p.jacobian.iter().map(|j| j[k] * j[l]).sum();
             }
-            Some(jac)
-        };
-    for _ in 0..20 {
-        let jac = jacobian(&p, &at_p.0, free)?;
-        let jtj = jac.transpose() * &jac;
-        let jtr = jac.transpose() * &at_p.0;
+            jtr[k] = at_p
+                .jacobian
+                .iter()
+                .zip(&at_p.residual)
+                .map(|(j, r)| j[k] * r)
+                .sum();
+        }
         let mut improved = false;
         let mut small = false;
         for _ in 0..8 {
-            let mut damped = jtj.clone();
+            let mut damped = jtj;
             for k in 0..free {
                 damped[(k, k)] *= 1.0 + lambda;
                 damped[(k, k)] += 1e-12;
             }
-            let Some(step) = damped.cholesky().map(|ch| ch.solve(&(-&jtr))) else {
+            let Some(step) = damped.cholesky().map(|ch| ch.solve(&(-jtr))) else {
                 lambda *= 10.0;
                 continue;
             };
-            let mut q = p;
-            for k in 0..free {
-                q[k] += step[k];
-            }
+            let mut q = p + step;
             clamp(&mut q);
             if let Some(trial) = project(samples, &q) {
-                let c = trial.0.norm_squared();
+                let c = trial.cost();
                 if c < current {
                     small = step.norm() < 1e-4 || (current - c) < 1e-7 * current;
                     p = q;
@@ -315,12 +394,39 @@ pub fn fit(
             break;
         }
     }
-    let (residual, amplitudes) = at_p;
+    Some((p, at_p))
+}
+
+/// Fits the profile from a start `(c, w)`; the blur `sigma` and light angle `theta` are fitted
+/// too when `fit_shape` is true, else held.
+pub fn fit(
+    samples: &Samples,
+    c0: f64,
+    w0: f64,
+    sigma0: f64,
+    theta0: f64,
+    fit_shape: bool,
+) -> Option<ProfileFit> {
+    let n = samples.x.len();
+    if n < 12 || w0 <= 0.5 {
+        return None;
+    }
+    let start = SVector::<f64, 4>::new(c0, w0, sigma0, theta0);
+    let free = if fit_shape { 4 } else { 2 };
+    let (p, at_p) = descend(samples, start, free, 20)?;
+    let current = at_p.cost();
+    let amplitudes = at_p.amplitudes;
     let dof = (n as f64 - (4 + free) as f64).max(1.0);
-    let variance = residual.norm_squared() / dof;
+    let variance = current / dof;
     // Covariance of (c, w) from the Gauss–Newton Hessian of the projected problem.
-    let jac = jacobian(&p, &residual, 2)?;
-    let info: SMatrix<f64, 2, 2> = SMatrix::from_iterator((jac.transpose() * &jac).iter().copied());
+    let mut info = SMatrix::<f64, 2, 2>::zeros();
+    for j in &at_p.jacobian {
+        for k in 0..2 {
+            for l in 0..2 {
+                info[(k, l)] += j[k] * j[l];
+            }
+        }
+    }
     let cov = info.try_inverse()? * variance;
     // Var(c ∓ w) = Var c + Var w ∓ 2 Cov(c, w).
     let limb_std = [
@@ -407,7 +513,16 @@ mod tests {
                 samples.x.extend(&shifted);
                 samples.value.extend(values);
             }
-            let fit = fit(&samples, c + 0.8, w * 0.85, 1.0, theta * 0.7, true).unwrap();
+            // From a start off in centre and width and with the light angle unknown: the
+            // three light angles `limb_pair` starts from, the lowest residual kept. (One start
+            // near the truth's angle is not enough: the dark limb of case 3, 10 grey levels
+            // of contrast, trades against the angle, and a start at 0.7 θ can end in a
+            // minimum with that limb 0.5 px inside.)
+            let fit = [-0.5, 0.0, 0.5]
+                .into_iter()
+                .filter_map(|start| fit(&samples, c + 0.8, w * 0.85, 1.0, start, true))
+                .min_by(|a, b| a.rms.total_cmp(&b.rms))
+                .unwrap();
             let (left, right) = (fit.centre - fit.half_width, fit.centre + fit.half_width);
             assert!((left - (c - w)).abs() < 0.02, "left {left} vs {}", c - w);
             assert!((right - (c + w)).abs() < 0.02, "right {right} vs {}", c + w);
@@ -430,7 +545,7 @@ mod basis_tests {
                 (1.05, 0.3),
             ] {
                 let (c, w) = (0.0, 1.0);
-                let got = basis(t, c, w, s, theta)[3];
+                let got = basis(t, c, w, s, theta).0[3];
                 let steps = 200_000;
                 let mut expected = 0.0;
                 for k in 0..steps {
@@ -441,6 +556,82 @@ mod basis_tests {
                 assert!(
                     (got - expected).abs() < 2e-3,
                     "θ {theta} t {t} s {s}: {got} vs {expected}"
+                );
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod derivative_tests {
+    use super::*;
+
+    /// The analytic derivatives against central differences, on both light branches, near and
+    /// away from the limbs.
+    #[test]
+    fn the_basis_derivatives_are_the_basis_slopes() {
+        let (c, w) = (0.3, 4.2);
+        for (sigma, theta) in [(0.9, 0.4), (1.3, -0.6), (0.7, 0.0)] {
+            for x in [-6.0, -4.1, -3.7, -1.0, 0.2, 3.9, 4.6, 7.0] {
+                let p = [c, w, sigma, theta];
+                let (_, d) = basis(x, p[0], p[1], p[2], p[3]);
+                for k in 0..4 {
+                    let h = 1e-6;
+                    let (mut up, mut down) = (p, p);
+                    up[k] += h;
+                    down[k] -= h;
+                    let (a, _) = basis(x, up[0], up[1], up[2], up[3]);
+                    let (b, _) = basis(x, down[0], down[1], down[2], down[3]);
+                    for j in 0..4 {
+                        let numeric = (a[j] - b[j]) / (2.0 * h);
+                        // The table's slopes are its interpolant's: a cell's chord, not the
+                        // tangent (cells of 0.005 in t, 0.062 in ln s).
+                        let tolerance = if j == 3 { 2e-3 } else { 1e-6 };
+                        assert!(
+                            (d[k][j] - numeric).abs() < tolerance * (1.0 + numeric.abs()),
+                            "x {x} σ {sigma} θ {theta}: ∂b{j}/∂p{k} {} vs {numeric}",
+                            d[k][j]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_projection_jacobian_is_the_residuals_slope() {
+        let xs: Vec<f64> = (0..60).map(|i| -9.0 + i as f64 * 0.3).collect();
+        let truth = SVector::<f64, 4>::new(0.2, 4.0, 0.9, 0.3);
+        let mut samples = Samples::default();
+        for (i, &x) in xs.iter().enumerate() {
+            let (row, _) = basis(x, truth[0], truth[1], truth[2], truth[3]);
+            // Backgrounds 40 and 60, ambient 50, Lambert 150, and a deterministic ripple so
+            // the residual is not zero (the Jacobian's second term needs one).
+            let value = 40.0 * row[0]
+                + 60.0 * row[1]
+                + 50.0 * row[2]
+                + 150.0 * row[3]
+                + 3.0 * (i as f64 * 1.7).sin();
+            samples.x.push(x);
+            samples.value.push(value);
+        }
+        let p = SVector::<f64, 4>::new(0.3517, 3.8123, 1.05, 0.2);
+        let at = project(&samples, &p).unwrap();
+        for k in 0..4 {
+            let h = 1e-6;
+            let (mut up, mut down) = (p, p);
+            up[k] += h;
+            down[k] -= h;
+            let (a, b) = (
+                project(&samples, &up).unwrap(),
+                project(&samples, &down).unwrap(),
+            );
+            for i in 0..xs.len() {
+                let numeric = (a.residual[i] - b.residual[i]) / (2.0 * h);
+                let analytic = at.jacobian[i][k];
+                assert!(
+                    (analytic - numeric).abs() < 2e-2 * (1.0 + numeric.abs()),
+                    "sample {i}, p{k}: {analytic} vs {numeric}"
                 );
             }
         }
