@@ -132,6 +132,32 @@ fn limb_offsets(
 }
 
 /// Splits an axis error into its kinds, in the frame of the true axis.
+/// How far a measured bar's limb lines lie from a true bar's, px: over both ends of the
+/// measured stretch of each limb, the distance to the nearer of the true bar's two limb lines,
+/// averaged.
+fn limb_distance_px(
+    camera: &Camera,
+    limbs: &[legcal_dataset::LimbObservation; 2],
+    truth: &BarTruth,
+) -> f64 {
+    let f = (camera.fx * camera.fy).sqrt();
+    let to_line = |n: &[f64; 3], e: &Vector2<f64>| {
+        (n[0] * e.x + n[1] * e.y + n[2]).abs() / n[0].hypot(n[1]) * f
+    };
+    let distances: Vec<f64> = limbs
+        .iter()
+        .flat_map(|l| l.ends.iter())
+        .map(|e| {
+            truth
+                .limbs
+                .iter()
+                .map(|t| to_line(&t.normal, e))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    mean(&distances)
+}
+
 fn axis_errors(truth: &BarTruth, u: &Vector3<f64>, point: &Vector3<f64>) -> (f64, f64, f64, f64) {
     let tu = Vector3::from(truth.u);
     let tp = Vector3::from(truth.point);
@@ -263,16 +289,22 @@ fn compare(
             }
             let Some(bar) = found else { continue };
             let (u, point) = (bar.axis_in_cam.dir, bar.axis_in_cam.point.coords);
-            // Association: the measured axis must be nearer its own true axis than any other,
-            // compared where the image pins them down (the direction of X0 from the centre;
-            // the depth is the weak direction).
+            // Association: the measured bar must lie nearer its own true bar than any other,
+            // compared where the image pins them down: its limb lines against the true ones
+            // (a bar measured over a short stretch can have its axis tilted degrees in depth,
+            // its limbs still on the right bar); without limb lines, the direction of X0 from
+            // the centre (the depth is the weak direction).
             let ray = |p: &Vector3<f64>| p / p.z;
-            let own = (ray(&point) - ray(&Vector3::from(bar_truth.point))).norm();
+            let distance = |o: &BarTruth| match &bar.limbs {
+                Some(limbs) => limb_distance_px(camera, limbs, o),
+                None => (ray(&point) - ray(&Vector3::from(o.point))).norm(),
+            };
+            let own = distance(bar_truth);
             let nearest_other = truth_photo
                 .bars
                 .iter()
                 .filter(|o| !(o.leg == bar_truth.leg && o.side == bar_truth.side))
-                .map(|o| (ray(&point) - ray(&Vector3::from(o.point))).norm())
+                .map(distance)
                 .fold(f64::INFINITY, f64::min);
             if nearest_other < own {
                 if std::env::var("LEGCAL_DEBUG").is_ok() {
