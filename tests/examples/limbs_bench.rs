@@ -58,21 +58,14 @@ fn main() {
     for &i in &sample {
         let (w, h) = (camera.width as usize, camera.height as usize);
         let started = Instant::now();
-        let gradient = legcal_limbs::search::Gradient::new(&photos[i], w, h, 1.0);
-        let broad = legcal_limbs::search::Gradient::new(&photos[i], w, h, 2.5);
+        let pyramid = legcal_limbs::search::Gradients::new(&photos[i], w, h);
         gradients += started.elapsed().as_secs_f64();
         let Ok(predicted) = legcal_limbs::predict::predict(&camera, &prior, &rows[i].q) else {
             continue;
         };
         let started = Instant::now();
         let centre = nalgebra::Vector2::new(camera.cx, camera.cy);
-        let _ = legcal_limbs::search::locate(
-            &gradient,
-            &broad,
-            &predicted,
-            &SearchRange::default(),
-            centre,
-        );
+        let _ = legcal_limbs::search::locate(&pyramid, &predicted, &SearchRange::default(), centre);
         search += started.elapsed().as_secs_f64();
         let started = Instant::now();
         let _ = measure_photo(

@@ -168,10 +168,9 @@ pub fn measure_photo(
         });
     }
     let predicted = predict::predict(camera, prior, q)?;
-    let gradient = search::Gradient::new(pixels, w, h, 1.0);
-    let broad = search::Gradient::new(pixels, w, h, 2.5);
+    let gradients = search::Gradients::new(pixels, w, h);
     let centre = Vector2::new(camera.cx, camera.cy);
-    let located = search::locate(&gradient, &broad, &predicted, range, centre);
+    let located = search::locate(&gradients, &predicted, range, centre);
     let photo = Photo {
         pixels,
         width: w,

@@ -8,6 +8,10 @@
 //! 2. each leg: rotation about the leg's centre, offset across it, the spacing of its two bars
 //!    and their width, both bars together, so that one bar cannot be taken for the other;
 //! 3. each bar: a small rotation, offset and width of its own.
+//!
+//! The wide stages step over their whole range on a gradient smoothed enough for the steps
+//! (σ 5 px for 6 px steps), keep the best few local maxima, and look again around each at
+//! half the step on a sharper gradient; the narrow stages step one parameter pair at a time.
 
 use nalgebra::{Rotation2, Vector2};
 
@@ -197,50 +201,144 @@ impl Default for SearchRange {
     }
 }
 
+/// The photo's gradients at the three smoothings the search reads.
+pub struct Gradients {
+    /// σ 1 px: the last steps.
+    pub fine: Gradient,
+    /// σ 2.5 px: around the candidates of the wide stages, at 3 px steps.
+    pub broad: Gradient,
+    /// σ 5 px: the wide stages' whole ranges, at 6 px steps.
+    pub coarse: Gradient,
+}
+
+impl Gradients {
+    pub fn new(image: &[f32], width: usize, height: usize) -> Gradients {
+        Gradients {
+            fine: Gradient::new(image, width, height, 1.0),
+            broad: Gradient::new(image, width, height, 2.5),
+            coarse: Gradient::new(image, width, height, 5.0),
+        }
+    }
+}
+
+/// The `count` best local maxima of a grid of scores (`scores[i]` at index `i` of a grid of
+/// `shape`), a point being a maximum when no neighbour (in every dimension, diagonals
+/// included) scores more.
+fn best_maxima<const D: usize>(scores: &[f64], shape: [usize; D], count: usize) -> Vec<[usize; D]> {
+    let index_of = |c: &[usize; D]| c.iter().zip(&shape).fold(0, |i, (c, n)| i * n + c);
+    let coordinates = |mut i: usize| {
+        let mut c = [0; D];
+        for d in (0..D).rev() {
+            c[d] = i % shape[d];
+            i /= shape[d];
+        }
+        c
+    };
+    let mut maxima: Vec<(f64, [usize; D])> = Vec::new();
+    for (i, &score) in scores.iter().enumerate() {
+        let c = coordinates(i);
+        let mut highest = true;
+        // Every neighbour: offsets in {−1, 0, 1}^D.
+        for code in 0..3usize.pow(D as u32) {
+            let mut n = c;
+            let mut code = code;
+            let mut inside = true;
+            for d in 0..D {
+                let step = code % 3;
+                code /= 3;
+                match step {
+                    0 if n[d] == 0 => inside = false,
+                    0 => n[d] -= 1,
+                    2 if n[d] + 1 == shape[d] => inside = false,
+                    2 => n[d] += 1,
+                    _ => {}
+                }
+            }
+            if inside && n != c && scores[index_of(&n)] > score {
+                highest = false;
+                break;
+            }
+        }
+        if highest {
+            maxima.push((score, c));
+        }
+    }
+    maxima.sort_by(|a, b| b.0.total_cmp(&a.0));
+    maxima.into_iter().take(count).map(|m| m.1).collect()
+}
+
+/// Local maxima of the wide stages looked at again.
+const CANDIDATES: usize = 8;
+
 /// The bars' stations moved to where the photo shows them, in the prediction's order.
 pub fn locate(
-    gradient: &Gradient,
-    broad: &Gradient,
+    gradients: &Gradients,
     predicted: &[BarPrediction],
     range: &SearchRange,
     image_centre: Vector2<f64>,
 ) -> Vec<Vec<Station>> {
+    let Gradients {
+        fine,
+        broad,
+        coarse,
+    } = gradients;
     let bars: Vec<&[Station]> = predicted.iter().map(|b| b.stations.as_slice()).collect();
-    // 1. The whole photo.
+    // 1. The whole photo: 6 px and 1° over the range on the coarse gradient, every 12th
+    //    station; 3 px and 0.5° around the best maxima on the broad one; 1 px and 0.25°
+    //    around the best on the fine one.
     let total = |g: &Gradient, m: &Move, step: usize| -> f64 {
         bars.iter().map(|s| g.moved_score(s, m, step)).sum()
     };
+    let whole = |angle_deg: f64, shift: Vector2<f64>| Move {
+        pivot: image_centre,
+        angle: angle_deg.to_radians(),
+        shift,
+        ..Move::identity()
+    };
+    let n_shift = (range.shift_px / 6.0).round().max(0.0) as usize;
+    let n_rot = range.rotation_deg.round().max(0.0) as usize;
+    let shape = [2 * n_rot + 1, 2 * n_shift + 1, 2 * n_shift + 1];
+    let at = |r: usize, i: usize, k: usize| {
+        (
+            r as f64 - n_rot as f64,
+            Vector2::new(i as f64 - n_shift as f64, k as f64 - n_shift as f64) * 6.0,
+        )
+    };
+    let mut scores = Vec::with_capacity(shape.iter().product());
+    for r in 0..shape[0] {
+        for i in 0..shape[1] {
+            for k in 0..shape[2] {
+                let (angle, shift) = at(r, i, k);
+                scores.push(total(coarse, &whole(angle, shift), 12));
+            }
+        }
+    }
     let mut best = (f64::NEG_INFINITY, Move::identity());
-    let shift_step = 3.0;
-    let n_shift = (range.shift_px / shift_step).round() as i64;
-    let n_rot = range.rotation_deg.round() as i64;
-    for r in -n_rot..=n_rot {
-        for i in -n_shift..=n_shift {
-            for k in -n_shift..=n_shift {
-                let m = Move {
-                    pivot: image_centre,
-                    angle: (r as f64).to_radians(),
-                    shift: Vector2::new(i as f64, k as f64) * shift_step,
-                    ..Move::identity()
-                };
-                let score = total(broad, &m, 6);
-                if score > best.0 {
-                    best = (score, m);
+    for [r, i, k] in best_maxima(&scores, shape, CANDIDATES) {
+        let (angle, shift) = at(r, i, k);
+        for dr in [-0.5, 0.0, 0.5] {
+            for di in [-3.0, 0.0, 3.0] {
+                for dk in [-3.0, 0.0, 3.0] {
+                    let m = whole(angle + dr, shift + Vector2::new(di, dk));
+                    let score = total(broad, &m, 6);
+                    if score > best.0 {
+                        best = (score, m);
+                    }
                 }
             }
         }
     }
-    // Polish the whole-photo move at 1 px and 0.25°.
-    let coarse = best.1;
+    let coarse_best = best.1;
+    let mut best = (f64::NEG_INFINITY, coarse_best);
     for r in -4..=4 {
         for i in -3..=3 {
             for k in -3..=3 {
                 let m = Move {
-                    angle: coarse.angle + (r as f64 * 0.25).to_radians(),
-                    shift: coarse.shift + Vector2::new(i as f64, k as f64),
-                    ..coarse
+                    angle: coarse_best.angle + (r as f64 * 0.25).to_radians(),
+                    shift: coarse_best.shift + Vector2::new(i as f64, k as f64),
+                    ..coarse_best
                 };
-                let score = total(gradient, &m, 3);
+                let score = total(fine, &m, 3);
                 if score > best.0 {
                     best = (score, m);
                 }
@@ -250,8 +348,9 @@ pub fn locate(
     let global = best.1;
     let mut placed: Vec<Vec<Station>> = bars.iter().map(|s| moved(s, &global)).collect();
 
-    // 2. Each leg, both bars together: coarse steps on the broad gradient over the whole
-    //    range, then fine steps around the best.
+    // 2. Each leg, both bars together: 6 px and 1° over the range on the coarse gradient;
+    //    3 px and 0.5° around the best maxima on the broad one; then the fine gradient, the
+    //    rotation and offset and the spacing and width in turn.
     for leg in 0..4 {
         let members: Vec<usize> = (0..predicted.len())
             .filter(|&b| predicted[b].leg == leg && !placed[b].is_empty())
@@ -266,57 +365,99 @@ pub fn locate(
             continue;
         }
         let normal = mean_normal.normalize();
-        let leg_score = |g: &Gradient, m: &Move, step: usize| -> f64 {
+        let leg_score = |g: &Gradient, p: &LegMove, step: usize| -> f64 {
+            let m = p.apply(pivot, normal);
             members
                 .iter()
-                .map(|&b| g.moved_score(&placed[b], m, step))
+                .map(|&b| g.moved_score(&placed[b], &m, step))
                 .sum()
         };
-        let make = |angle_deg: f64, offset: f64, spacing: f64, width: f64| Move {
-            pivot,
-            angle: angle_deg.to_radians(),
-            shift: normal * offset,
-            spacing,
-            spacing_dir: normal,
-            width,
+        let n_off = (range.leg_offset_px / 6.0).round().max(0.0) as usize;
+        let n_rot = range.leg_rotation_deg.round().max(0.0) as usize;
+        let factors = [0.85, 1.0, 1.15];
+        let widths = [0.8, 1.0, 1.25];
+        let shape = [2 * n_rot + 1, 2 * n_off + 1, factors.len(), widths.len()];
+        let at = |c: [usize; 4]| LegMove {
+            angle_deg: c[0] as f64 - n_rot as f64,
+            offset: (c[1] as f64 - n_off as f64) * 6.0,
+            spacing: factors[c[2]],
+            width: widths[c[3]],
         };
-        let mut best = (f64::NEG_INFINITY, (0.0, 0.0, 1.0, 1.0));
-        let n_off = (range.leg_offset_px / 3.0).round() as i64;
-        let n_rot = range.leg_rotation_deg.round() as i64;
-        for r in -n_rot..=n_rot {
-            for o in -n_off..=n_off {
-                for spacing in [0.85, 1.0, 1.15] {
-                    for width in [0.8, 1.0, 1.25] {
-                        let p = (r as f64, o as f64 * 3.0, spacing, width);
-                        let score = leg_score(broad, &make(p.0, p.1, p.2, p.3), 3);
-                        if score > best.0 {
-                            best = (score, p);
+        let mut scores = Vec::with_capacity(shape.iter().product());
+        for r in 0..shape[0] {
+            for o in 0..shape[1] {
+                for f in 0..shape[2] {
+                    for w in 0..shape[3] {
+                        scores.push(leg_score(coarse, &at([r, o, f, w]), 6));
+                    }
+                }
+            }
+        }
+        let mut best = (f64::NEG_INFINITY, LegMove::identity());
+        for c in best_maxima(&scores, shape, CANDIDATES) {
+            let start = at(c);
+            for dr in [-0.5, 0.0, 0.5] {
+                for d_off in [-3.0, 0.0, 3.0] {
+                    for spacing in factors {
+                        for width in widths {
+                            let p = LegMove {
+                                angle_deg: start.angle_deg + dr,
+                                offset: start.offset + d_off,
+                                spacing,
+                                width,
+                            };
+                            let score = leg_score(broad, &p, 3);
+                            if score > best.0 {
+                                best = (score, p);
+                            }
                         }
                     }
                 }
             }
         }
-        let (r0, o0, _, _) = best.1;
-        let mut fine_best = (f64::NEG_INFINITY, Move::identity());
-        for r in -4..=4 {
-            for o in -4..=4 {
-                for spacing in [0.8, 0.88, 0.94, 1.0, 1.06, 1.13, 1.25] {
-                    for width in [0.7, 0.8, 0.9, 1.0, 1.1, 1.22, 1.35] {
-                        let m = make(r0 + r as f64 * 0.25, o0 + o as f64, spacing, width);
-                        let score = leg_score(gradient, &m, 2);
-                        if score > fine_best.0 {
-                            fine_best = (score, m);
-                        }
+        // Fine: rotation and offset (±1° at 0.25°, ±4 px at 1 px), then spacing and width,
+        // twice.
+        let mut current = best.1;
+        for _ in 0..2 {
+            let centre = current;
+            let mut best = (f64::NEG_INFINITY, centre);
+            for r in -4..=4 {
+                for o in -4..=4 {
+                    let p = LegMove {
+                        angle_deg: centre.angle_deg + r as f64 * 0.25,
+                        offset: centre.offset + o as f64,
+                        ..centre
+                    };
+                    let score = leg_score(fine, &p, 2);
+                    if score > best.0 {
+                        best = (score, p);
                     }
                 }
             }
+            let centre = best.1;
+            for spacing in [0.8, 0.88, 0.94, 1.0, 1.06, 1.13, 1.25] {
+                for width in [0.7, 0.8, 0.9, 1.0, 1.1, 1.22, 1.35] {
+                    let p = LegMove {
+                        spacing,
+                        width,
+                        ..centre
+                    };
+                    let score = leg_score(fine, &p, 2);
+                    if score > best.0 {
+                        best = (score, p);
+                    }
+                }
+            }
+            current = best.1;
         }
+        let m = current.apply(pivot, normal);
         for &b in &members {
-            placed[b] = moved(&placed[b], &fine_best.1);
+            placed[b] = moved(&placed[b], &m);
         }
     }
 
-    // 3. Each bar on its own.
+    // 3. Each bar on its own: ±1° at 0.25°, ±3 px at 0.75 px and the width ±15 % at 5 % on
+    //    every second station, then 0.1° and 0.25 px around the best on all.
     for stations in placed.iter_mut() {
         if stations.is_empty() {
             continue;
@@ -327,18 +468,36 @@ pub fn locate(
             .map(|s| s.normal)
             .sum::<Vector2<f64>>()
             .normalize();
+        let bar = |angle_deg: f64, offset: f64, width: f64| Move {
+            pivot,
+            angle: angle_deg.to_radians(),
+            shift: normal * offset,
+            width,
+            ..Move::identity()
+        };
+        let mut best = (f64::NEG_INFINITY, (0.0, 0.0, 1.0));
+        for r in -4..=4 {
+            for o in -4..=4 {
+                for w in -3..=3 {
+                    let p = (r as f64 * 0.25, o as f64 * 0.75, 1.0 + w as f64 * 0.05);
+                    let score = fine.moved_score(stations, &bar(p.0, p.1, p.2), 2);
+                    if score > best.0 {
+                        best = (score, p);
+                    }
+                }
+            }
+        }
+        let (r0, o0, w0) = best.1;
         let mut best = (f64::NEG_INFINITY, Move::identity());
-        for r in -10..=10 {
-            for o in -12..=12 {
-                for width in [0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15] {
-                    let m = Move {
-                        pivot,
-                        angle: (r as f64 * 0.1).to_radians(),
-                        shift: normal * (o as f64 * 0.25),
-                        width,
-                        ..Move::identity()
-                    };
-                    let score = gradient.moved_score(stations, &m, 1);
+        for r in -2..=2 {
+            for o in -2..=2 {
+                for w in -1..=1 {
+                    let m = bar(
+                        r0 + r as f64 * 0.1,
+                        o0 + o as f64 * 0.25,
+                        w0 + w as f64 * 0.05,
+                    );
+                    let score = fine.moved_score(stations, &m, 1);
                     if score > best.0 {
                         best = (score, m);
                     }
@@ -348,4 +507,36 @@ pub fn locate(
         *stations = moved(stations, &best.1);
     }
     placed
+}
+
+/// A move of one leg's two bars: rotation about the leg's centre, offset across the leg,
+/// scaling of the bars' spacing and of their widths.
+#[derive(Clone, Copy, Debug)]
+struct LegMove {
+    angle_deg: f64,
+    offset: f64,
+    spacing: f64,
+    width: f64,
+}
+
+impl LegMove {
+    fn identity() -> LegMove {
+        LegMove {
+            angle_deg: 0.0,
+            offset: 0.0,
+            spacing: 1.0,
+            width: 1.0,
+        }
+    }
+
+    fn apply(&self, pivot: Vector2<f64>, normal: Vector2<f64>) -> Move {
+        Move {
+            pivot,
+            angle: self.angle_deg.to_radians(),
+            shift: normal * self.offset,
+            spacing: self.spacing,
+            spacing_dir: normal,
+            width: self.width,
+        }
+    }
 }
