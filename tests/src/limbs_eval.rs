@@ -285,6 +285,11 @@ fn compare(
                 report.visible += 1;
                 if found.is_some() {
                     report.found_visible += 1;
+                } else if std::env::var("LEGCAL_DEBUG").is_ok() {
+                    eprintln!(
+                        "{image}: leg {} side {:+} not found, visible {:.2}",
+                        bar_truth.leg, bar_truth.side, bar_truth.visible_fraction
+                    );
                 }
             }
             let Some(bar) = found else { continue };

@@ -196,9 +196,10 @@ pub fn measure_photo(
         }
         // Stations where another bar comes close are left out (crossings, the other bar of
         // the parallelogram near the joints).
-        let clear: Vec<&Station> = stations
+        let clear: Vec<(usize, &Station)> = stations
             .iter()
-            .filter(|s| {
+            .enumerate()
+            .filter(|(_, s)| {
                 located.iter().enumerate().all(|(o, other)| {
                     o == b
                         || other.is_empty()
@@ -207,16 +208,16 @@ pub fn measure_photo(
                 })
             })
             .collect();
-        // First pass with the blur and light angle free, then all stations with the bar's
-        // medians.
+        // First pass with the blur and light angle free, at every 5th station of the bar (by
+        // its place on the bar, so that one station more or less in the clear changes no
+        // other), then all stations with the bar's medians.
         let first: Vec<(usize, f64, f64)> = clear
             .iter()
-            .enumerate()
-            .step_by(5)
-            .filter_map(|(i, s)| {
+            .filter(|(k, _)| k % 5 == 0)
+            .filter_map(|(k, s)| {
                 limb_pair(&photo, s, None)
                     .ok()
-                    .map(|p| (i, p.sigma, p.theta))
+                    .map(|p| (*k, p.sigma, p.theta))
             })
             .collect();
         if first.len() < 3 {
@@ -237,9 +238,8 @@ pub fn measure_photo(
         let theta_at = robust_line(&first.iter().map(|f| (f.0 as f64, f.2)).collect::<Vec<_>>());
         let pairs: Vec<_> = clear
             .iter()
-            .enumerate()
-            .filter_map(|(i, s)| {
-                let shape = Some((sigma, theta_at(i as f64)));
+            .filter_map(|(k, s)| {
+                let shape = Some((sigma, theta_at(*k as f64)));
                 limb_pair(&photo, s, shape).ok()
             })
             .collect();

@@ -6,12 +6,14 @@
 //! 1. the whole photo: a shift and a rotation about the image centre of every bar together
 //!    (what a camera placement error mostly does);
 //! 2. each leg: rotation about the leg's centre, offset across it, the spacing of its two bars
-//!    and their width, both bars together, so that one bar cannot be taken for the other;
+//!    and their width, both bars together, so that one bar cannot be taken for the other (at
+//!    the last step each bar's offset is its own, within a few px);
 //! 3. each bar: a small rotation, offset and width of its own.
 //!
 //! The wide stages step over their whole range on a gradient smoothed enough for the steps
 //! (σ 5 px for 6 px steps), keep the best few local maxima, and look again around each at
-//! half the step on a sharper gradient; the narrow stages step one parameter pair at a time.
+//! half the step on a sharper gradient; the narrow stages step coarse, then fine around the
+//! best.
 
 use nalgebra::{Rotation2, Vector2};
 
@@ -415,44 +417,49 @@ pub fn locate(
                 }
             }
         }
-        // Fine: rotation and offset (±1° at 0.25°, ±4 px at 1 px), then spacing and width,
-        // twice.
-        let mut current = best.1;
-        for _ in 0..2 {
-            let centre = current;
-            let mut best = (f64::NEG_INFINITY, centre);
-            for r in -4..=4 {
-                for o in -4..=4 {
-                    let p = LegMove {
-                        angle_deg: centre.angle_deg + r as f64 * 0.25,
-                        offset: centre.offset + o as f64,
-                        ..centre
-                    };
-                    let score = leg_score(fine, &p, 2);
-                    if score > best.0 {
-                        best = (score, p);
-                    }
-                }
-            }
-            let centre = best.1;
-            for spacing in [0.8, 0.88, 0.94, 1.0, 1.06, 1.13, 1.25] {
-                for width in [0.7, 0.8, 0.9, 1.0, 1.1, 1.22, 1.35] {
-                    let p = LegMove {
-                        spacing,
-                        width,
-                        ..centre
-                    };
-                    let score = leg_score(fine, &p, 2);
-                    if score > best.0 {
-                        best = (score, p);
-                    }
-                }
-            }
-            current = best.1;
+        // Fine, on the fine gradient: the leg's rotation (±1° at 0.25°) and width (0.7–1.35),
+        // each bar with its own offset across the leg (±8 px at 1 px: the leg's offset and
+        // the bars' spacing in one). The bars' scores add, so each bar's best offset is found
+        // alone.
+        let medium = LegMove {
+            width: 1.0,
+            ..best.1
         }
-        let m = current.apply(pivot, normal);
-        for &b in &members {
-            placed[b] = moved(&placed[b], &m);
+        .apply(pivot, normal);
+        let started: Vec<Vec<Station>> = members
+            .iter()
+            .map(|&b| moved(&placed[b], &medium))
+            .collect();
+        let mut best = (f64::NEG_INFINITY, Vec::new());
+        for r in -4..=4 {
+            for width in [0.7, 0.8, 0.9, 1.0, 1.1, 1.22, 1.35] {
+                let mut total = 0.0;
+                let mut moves = Vec::with_capacity(started.len());
+                for stations in &started {
+                    let mut bar_best = (f64::NEG_INFINITY, Move::identity());
+                    for o in -8..=8 {
+                        let m = Move {
+                            pivot,
+                            angle: (r as f64 * 0.25).to_radians(),
+                            shift: normal * o as f64,
+                            width,
+                            ..Move::identity()
+                        };
+                        let score = fine.moved_score(stations, &m, 2);
+                        if score > bar_best.0 {
+                            bar_best = (score, m);
+                        }
+                    }
+                    total += bar_best.0;
+                    moves.push(bar_best.1);
+                }
+                if total > best.0 {
+                    best = (total, moves);
+                }
+            }
+        }
+        for ((&b, stations), m) in members.iter().zip(&started).zip(&best.1) {
+            placed[b] = moved(stations, m);
         }
     }
 
