@@ -223,10 +223,13 @@ impl Gradients {
     }
 }
 
-/// The `count` best local maxima of a grid of scores (`scores[i]` at index `i` of a grid of
-/// `shape`), a point being a maximum when no neighbour (in every dimension, diagonals
-/// included) scores more.
-fn best_maxima<const D: usize>(scores: &[f64], shape: [usize; D], count: usize) -> Vec<[usize; D]> {
+/// Scores every point of a grid of `shape` and returns the `count` best local maxima, a point
+/// being a maximum when no neighbour (in every dimension, diagonals included) scores more.
+fn grid_maxima<const D: usize>(
+    shape: [usize; D],
+    score: impl Fn([usize; D]) -> f64,
+    count: usize,
+) -> Vec<[usize; D]> {
     let index_of = |c: &[usize; D]| c.iter().zip(&shape).fold(0, |i, (c, n)| i * n + c);
     let coordinates = |mut i: usize| {
         let mut c = [0; D];
@@ -236,6 +239,9 @@ fn best_maxima<const D: usize>(scores: &[f64], shape: [usize; D], count: usize) 
         }
         c
     };
+    let scores: Vec<f64> = (0..shape.iter().product())
+        .map(|i| score(coordinates(i)))
+        .collect();
     let mut maxima: Vec<(f64, [usize; D])> = Vec::new();
     for (i, &score) in scores.iter().enumerate() {
         let c = coordinates(i);
@@ -300,24 +306,19 @@ pub fn locate(
     let n_shift = (range.shift_px / 6.0).round().max(0.0) as usize;
     let n_rot = range.rotation_deg.round().max(0.0) as usize;
     let shape = [2 * n_rot + 1, 2 * n_shift + 1, 2 * n_shift + 1];
-    let at = |r: usize, i: usize, k: usize| {
+    let at = |[r, i, k]: [usize; 3]| {
         (
             r as f64 - n_rot as f64,
             Vector2::new(i as f64 - n_shift as f64, k as f64 - n_shift as f64) * 6.0,
         )
     };
-    let mut scores = Vec::with_capacity(shape.iter().product());
-    for r in 0..shape[0] {
-        for i in 0..shape[1] {
-            for k in 0..shape[2] {
-                let (angle, shift) = at(r, i, k);
-                scores.push(total(coarse, &whole(angle, shift), 12));
-            }
-        }
-    }
     let mut best = (f64::NEG_INFINITY, Move::identity());
-    for [r, i, k] in best_maxima(&scores, shape, CANDIDATES) {
-        let (angle, shift) = at(r, i, k);
+    let coarse_score = |c| {
+        let (angle, shift) = at(c);
+        total(coarse, &whole(angle, shift), 12)
+    };
+    for c in grid_maxima(shape, coarse_score, CANDIDATES) {
+        let (angle, shift) = at(c);
         for dr in [-0.5, 0.0, 0.5] {
             for di in [-3.0, 0.0, 3.0] {
                 for dk in [-3.0, 0.0, 3.0] {
@@ -351,8 +352,8 @@ pub fn locate(
     let mut placed: Vec<Vec<Station>> = bars.iter().map(|s| moved(s, &global)).collect();
 
     // 2. Each leg, both bars together: 6 px and 1° over the range on the coarse gradient;
-    //    3 px and 0.5° around the best maxima on the broad one; then the fine gradient, the
-    //    rotation and offset and the spacing and width in turn.
+    //    3 px and 0.5° around the best maxima on the broad one; then, on the fine gradient,
+    //    the leg's rotation and width with each bar's own offset.
     for leg in 0..4 {
         let members: Vec<usize> = (0..predicted.len())
             .filter(|&b| predicted[b].leg == leg && !placed[b].is_empty())
@@ -385,18 +386,9 @@ pub fn locate(
             spacing: factors[c[2]],
             width: widths[c[3]],
         };
-        let mut scores = Vec::with_capacity(shape.iter().product());
-        for r in 0..shape[0] {
-            for o in 0..shape[1] {
-                for f in 0..shape[2] {
-                    for w in 0..shape[3] {
-                        scores.push(leg_score(coarse, &at([r, o, f, w]), 6));
-                    }
-                }
-            }
-        }
         let mut best = (f64::NEG_INFINITY, LegMove::identity());
-        for c in best_maxima(&scores, shape, CANDIDATES) {
+        let coarse_score = |c| leg_score(coarse, &at(c), 6);
+        for c in grid_maxima(shape, coarse_score, CANDIDATES) {
             let start = at(c);
             for dr in [-0.5, 0.0, 0.5] {
                 for d_off in [-3.0, 0.0, 3.0] {
