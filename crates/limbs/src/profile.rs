@@ -329,14 +329,13 @@ fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<Projection> {
     })
 }
 
-/// Levenberg–Marquardt over the first `free` of `(c, w, σ, θ)` from `p`, at most `iterations`
-/// steps; the point reached and its projection (each accepted trial's, kept with its
-/// Jacobian, not recomputed).
+/// Levenberg–Marquardt over the first `free` of `(c, w, σ, θ)` from `p`, at most 20 steps;
+/// the point reached and its projection (each accepted trial's, kept with its Jacobian, not
+/// recomputed).
 fn descend(
     samples: &Samples,
     mut p: SVector<f64, 4>,
     free: usize,
-    iterations: usize,
 ) -> Option<(SVector<f64, 4>, Projection)> {
     let clamp = |q: &mut SVector<f64, 4>| {
         q[1] = q[1].max(0.6);
@@ -346,7 +345,7 @@ fn descend(
     let mut at_p = project(samples, &p)?;
     let mut current = at_p.cost();
     let mut lambda = 1e-3;
-    for _ in 0..iterations {
+    for _ in 0..20 {
         // Normal equations of the free parameters; the held ones get a unit diagonal and no
         // gradient, so their step is zero.
         let mut jtj = SMatrix::<f64, 4, 4>::identity();
@@ -413,7 +412,7 @@ pub fn fit(
     }
     let start = SVector::<f64, 4>::new(c0, w0, sigma0, theta0);
     let free = if fit_shape { 4 } else { 2 };
-    let (p, at_p) = descend(samples, start, free, 20)?;
+    let (p, at_p) = descend(samples, start, free)?;
     let current = at_p.cost();
     let amplitudes = at_p.amplitudes;
     let dof = (n as f64 - (4 + free) as f64).max(1.0);
