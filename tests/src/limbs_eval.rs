@@ -120,18 +120,22 @@ fn limb_offsets(
             let t = a + (b - a) * k as f64 / 10.0;
             let p = start + (end - start) * t;
             let xy = Vector2::new(p.x / p.z, p.y / p.z);
-            let n = fitted_normal;
-            // Distance in normalized coordinates to the fitted line n·(x, y, 1) = 0; the normal
-            // points towards the bar, so a negative value is outside the fitted silhouette:
-            // the true limb lies outside ⇒ the fitted bar is too narrow ⇒ negative offset.
-            let d = n.dot(&Vector3::new(xy.x, xy.y, 1.0)) / (n.x * n.x + n.y * n.y).sqrt();
-            out.push(-d * f);
+            // The normal points towards the bar, so a negative distance is outside the fitted
+            // silhouette: the true limb lies outside ⇒ the fitted bar is too narrow ⇒
+            // negative offset.
+            out.push(-line_distance_px(fitted_normal, &xy, f));
         }
     }
     out
 }
 
 /// Splits an axis error into its kinds, in the frame of the true axis.
+/// Signed distance (px, at focal length `f`) of the undistorted normalized point `xy` from
+/// the limb line `n·(x, y, 1) = 0`, positive on the side `n` points to.
+fn line_distance_px(n: &Vector3<f64>, xy: &Vector2<f64>, f: f64) -> f64 {
+    n.dot(&Vector3::new(xy.x, xy.y, 1.0)) / n.x.hypot(n.y) * f
+}
+
 /// How far a measured bar's limb lines lie from a true bar's, px: over both ends of the
 /// measured stretch of each limb, the distance to the nearer of the true bar's two limb lines,
 /// averaged.
@@ -141,9 +145,6 @@ fn limb_distance_px(
     truth: &BarTruth,
 ) -> f64 {
     let f = (camera.fx * camera.fy).sqrt();
-    let to_line = |n: &[f64; 3], e: &Vector2<f64>| {
-        (n[0] * e.x + n[1] * e.y + n[2]).abs() / n[0].hypot(n[1]) * f
-    };
     let distances: Vec<f64> = limbs
         .iter()
         .flat_map(|l| l.ends.iter())
@@ -151,7 +152,7 @@ fn limb_distance_px(
             truth
                 .limbs
                 .iter()
-                .map(|t| to_line(&t.normal, e))
+                .map(|t| line_distance_px(&Vector3::from(t.normal), e, f).abs())
                 .fold(f64::INFINITY, f64::min)
         })
         .collect();
