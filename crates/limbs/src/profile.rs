@@ -329,18 +329,25 @@ fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<Projection> {
     })
 }
 
-/// Levenberg–Marquardt over the first `free` of `(c, w, σ, θ)` from `p`, at most 20 steps;
-/// the point reached and its projection (each accepted trial's, kept with its Jacobian, not
-/// recomputed).
+/// Lower and upper bounds of `(c, w, σ, θ)` in the fit: a bar at least 1.2 px wide, a blur
+/// between 0.2 and 5 px, a light short of grazing.
+const LOWER: [f64; 4] = [f64::NEG_INFINITY, 0.6, 0.2, -1.5];
+const UPPER: [f64; 4] = [f64::INFINITY, f64::INFINITY, 5.0, 1.5];
+
+/// Levenberg–Marquardt over the first `free` of `(c, w, σ, θ)` from `p`, within the bounds,
+/// at most 20 steps; the point reached and its projection (each accepted trial's, kept with
+/// its Jacobian, not recomputed). A parameter at a bound that the descent pushes outwards is
+/// held for that step (else the clamped steps crawl along the bound for all 20 steps: a
+/// quarter of the free fits did, at θ = ±1.5).
 fn descend(
     samples: &Samples,
     mut p: SVector<f64, 4>,
     free: usize,
 ) -> Option<(SVector<f64, 4>, Projection)> {
     let clamp = |q: &mut SVector<f64, 4>| {
-        q[1] = q[1].max(0.6);
-        q[2] = q[2].clamp(0.2, 5.0);
-        q[3] = q[3].clamp(-1.5, 1.5);
+        for k in 0..4 {
+            q[k] = q[k].clamp(LOWER[k], UPPER[k]);
+        }
     };
     let mut at_p = project(samples, &p)?;
     let mut current = at_p.cost();
@@ -348,12 +355,8 @@ fn descend(
     for _ in 0..20 {
         // Normal equations of the free parameters; the held ones get a unit diagonal and no
         // gradient, so their step is zero.
-        let mut jtj = SMatrix::<f64, 4, 4>::identity();
         let mut jtr = SVector::<f64, 4>::zeros();
         for k in 0..free {
-            for l in 0..free {
-                jtj[(k, l)] = at_p.jacobian.iter().map(|j| j[k] * j[l]).sum();
-            }
             jtr[k] = at_p
                 .jacobian
                 .iter()
@@ -361,11 +364,26 @@ fn descend(
                 .map(|(j, r)| j[k] * r)
                 .sum();
         }
+        // The descent direction is −jtr.
+        let moving: Vec<usize> = (0..free)
+            .filter(|&k| !(p[k] <= LOWER[k] && jtr[k] > 0.0 || p[k] >= UPPER[k] && jtr[k] < 0.0))
+            .collect();
+        let mut jtj = SMatrix::<f64, 4, 4>::identity();
+        for &k in &moving {
+            for &l in &moving {
+                jtj[(k, l)] = at_p.jacobian.iter().map(|j| j[k] * j[l]).sum();
+            }
+        }
+        for k in 0..4 {
+            if !moving.contains(&k) {
+                jtr[k] = 0.0;
+            }
+        }
         let mut improved = false;
         let mut small = false;
         for _ in 0..8 {
             let mut damped = jtj;
-            for k in 0..free {
+            for &k in &moving {
                 damped[(k, k)] *= 1.0 + lambda;
                 damped[(k, k)] += 1e-12;
             }
