@@ -110,43 +110,58 @@ fn distance_to_bar(p: &Vector2<f64>, stations: &[Station]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// A straight line `y = a + b x` through points, refitted without those beyond 3 robust σ;
-/// the median when there are too few points.
+/// The median of `values` (the upper one of an even count); 0 for none.
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values.get(values.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// A straight line `y = a + b x` through points: Siegel's repeated-median line (for each
+/// point the median of its slopes to the others, the slope the median of those, then the
+/// median intercept: up to half the points may be outliers, at an end of the stretch too),
+/// then least squares on the points within 3 robust σ of the line, repeated while that set
+/// changes; the median when there are fewer than 4 points.
 fn robust_line(points: &[(f64, f64)]) -> impl Fn(f64) -> f64 {
-    let mut keep: Vec<bool> = vec![true; points.len()];
-    let (mut a, mut b) = (0.0, 0.0);
-    for _ in 0..4 {
-        let used: Vec<&(f64, f64)> = points
-            .iter()
-            .zip(&keep)
-            .filter(|(_, k)| **k)
-            .map(|(p, _)| p)
-            .collect();
-        let n = used.len() as f64;
-        if used.len() < 4 {
-            let mut ys: Vec<f64> = points.iter().map(|p| p.1).collect();
-            ys.sort_by(f64::total_cmp);
-            a = ys.get(ys.len() / 2).copied().unwrap_or(0.0);
-            b = 0.0;
-            break;
+    let (mut a, mut b) = (median(points.iter().map(|p| p.1).collect()), 0.0);
+    if points.len() >= 4 {
+        b = median(
+            points
+                .iter()
+                .map(|p| {
+                    median(
+                        points
+                            .iter()
+                            .filter(|q| q.0 != p.0)
+                            .map(|q| (q.1 - p.1) / (q.0 - p.0))
+                            .collect(),
+                    )
+                })
+                .collect(),
+        );
+        a = median(points.iter().map(|p| p.1 - b * p.0).collect());
+        let mut keep: Vec<bool> = Vec::new();
+        for _ in 0..4 {
+            let residuals: Vec<f64> = points.iter().map(|p| (p.1 - a - b * p.0).abs()).collect();
+            let limit = (3.0 * 1.4826 * median(residuals.clone())).max(0.02);
+            let next: Vec<bool> = residuals.iter().map(|r| *r <= limit).collect();
+            let used: Vec<&(f64, f64)> = points
+                .iter()
+                .zip(&next)
+                .filter(|(_, k)| **k)
+                .map(|(p, _)| p)
+                .collect();
+            if next == keep || used.len() < 4 {
+                break;
+            }
+            let n = used.len() as f64;
+            let mx = used.iter().map(|p| p.0).sum::<f64>() / n;
+            let my = used.iter().map(|p| p.1).sum::<f64>() / n;
+            let sxx = used.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+            let sxy = used.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>();
+            b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+            a = my - b * mx;
+            keep = next;
         }
-        let mx = used.iter().map(|p| p.0).sum::<f64>() / n;
-        let my = used.iter().map(|p| p.1).sum::<f64>() / n;
-        let sxx = used.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
-        let sxy = used.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>();
-        b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-        a = my - b * mx;
-        let mut residuals: Vec<f64> = points.iter().map(|p| (p.1 - a - b * p.0).abs()).collect();
-        let next: Vec<bool> = {
-            let mut sorted = residuals.clone();
-            sorted.sort_by(f64::total_cmp);
-            let limit = (3.0 * 1.4826 * sorted[sorted.len() / 2]).max(0.02);
-            residuals.iter_mut().map(|r| *r <= limit).collect()
-        };
-        if next == keep {
-            break;
-        }
-        keep = next;
     }
     move |x| a + b * x
 }
@@ -232,10 +247,19 @@ pub fn measure_photo(
         // The bar's blur (one value) and light angle (it turns along the bar with the viewing
         // direction: a robust straight line over the stations), then every station with
         // those held.
-        let mut sigmas: Vec<f64> = first.iter().map(|f| f.1).collect();
-        sigmas.sort_by(f64::total_cmp);
-        let sigma = sigmas[sigmas.len() / 2];
-        let theta_at = robust_line(&first.iter().map(|f| (f.0 as f64, f.2)).collect::<Vec<_>>());
+        let sigma = median(first.iter().map(|f| f.1).collect());
+        // A station whose blur disagrees with the bar's is no clean profile (a joint, an
+        // occluder, the photo's edge): its light angle is left out too (seed 21's
+        // legs/0001.png leg 3 +1 had one at σ 3.1 px among 0.72–0.78, its angle −0.13 rad
+        // among 0.00 ± 0.01, at the end of the bar where it tilted the angle's line).
+        let spread = median(first.iter().map(|f| (f.1 - sigma).abs()).collect()) * 1.4826;
+        let limit = (3.0 * spread).max(0.15 * sigma);
+        let angles: Vec<(f64, f64)> = first
+            .iter()
+            .filter(|f| (f.1 - sigma).abs() <= limit)
+            .map(|f| (f.0 as f64, f.2))
+            .collect();
+        let theta_at = robust_line(&angles);
         let pairs: Vec<_> = clear
             .iter()
             .filter_map(|(k, s)| {
@@ -349,4 +373,30 @@ pub fn measure_photo(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_outlier_at_the_end_does_not_tilt_the_robust_line() {
+        // The sample's legs/0010.png leg 4 −1: light angles along the bar with
+        // one at the clamp (1.5 rad) at its first station and one off at its last.
+        let points = [
+            (5.0, 1.5),
+            (10.0, -0.422),
+            (15.0, -0.428),
+            (20.0, -0.471),
+            (25.0, -0.485),
+            (30.0, -0.393),
+            (35.0, -0.459),
+            (40.0, -0.468),
+            (45.0, -0.722),
+        ];
+        let line = robust_line(&points);
+        for x in [5.0, 25.0, 45.0] {
+            assert!((line(x) + 0.45).abs() < 0.05, "at {x}: {}", line(x));
+        }
+    }
 }
