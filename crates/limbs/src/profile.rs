@@ -20,34 +20,45 @@ use std::sync::OnceLock;
 
 use nalgebra::{SMatrix, SVector};
 
-fn normal_cdf(z: f64) -> f64 {
-    0.5 * erfc(-z / std::f64::consts::SQRT_2)
-}
-
 fn normal_pdf(z: f64) -> f64 {
     (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt()
 }
 
-/// Complementary error function (the Chebyshev approximation `erfcc` of Numerical Recipes,
-/// relative error below 1.2e-7 everywhere: enough for a profile model).
-fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t
-        * (-z * z - 1.265_512_23
-            + t * (1.000_023_68
-                + t * (0.374_091_96
-                    + t * (0.096_784_18
-                        + t * (-0.186_288_06
-                            + t * (0.278_868_07
-                                + t * (-1.135_203_98
-                                    + t * (1.488_515_87
-                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-            .exp();
-    if x >= 0.0 {
-        r
-    } else {
-        2.0 - r
+/// The normal distribution at one point: `z`, `Φ(z)` and `φ(z)`.
+#[derive(Clone, Copy, Debug)]
+struct Normal {
+    z: f64,
+    cdf: f64,
+    pdf: f64,
+}
+
+impl Normal {
+    /// `Φ` and `φ` from one exponential: `Φ(−|z|) = ½ erfc(|z|/√2)` by Abramowitz & Stegun
+    /// 7.1.26, `e^{−x²}` times a polynomial in `1/(1 + p x)` (absolute error below 7.5e-8 in
+    /// `Φ`: enough for a profile model).
+    fn at(z: f64) -> Normal {
+        let gauss = (-0.5 * z * z).exp();
+        let t = 1.0 / (1.0 + 0.327_591_1 * z.abs() * std::f64::consts::FRAC_1_SQRT_2);
+        let tail = 0.5
+            * t
+            * (0.254_829_592
+                + t * (-0.284_496_736
+                    + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))))
+            * gauss;
+        Normal {
+            z,
+            cdf: if z < 0.0 { tail } else { 1.0 - tail },
+            pdf: gauss / (2.0 * std::f64::consts::PI).sqrt(),
+        }
+    }
+
+    /// At `−z`.
+    fn mirrored(&self) -> Normal {
+        Normal {
+            z: -self.z,
+            cdf: 1.0 - self.cdf,
+            pdf: self.pdf,
+        }
     }
 }
 
@@ -114,22 +125,46 @@ fn sharp_blur(t: f64, s: f64) -> f64 {
         .sum()
 }
 
-/// `T(t, s)` and its slopes `∂T/∂t`, `∂T/∂s` (those of the bilinear interpolant).
-fn table_value(t: f64, s: f64) -> [f64; 3] {
+/// The place of one `s` between the table's columns (one per profile and parameter point,
+/// shared by its samples).
+#[derive(Clone, Copy, Debug)]
+struct Column {
+    /// Lower column and the fraction towards the next.
+    k: usize,
+    a: f64,
+    /// `∂(column fraction)/∂s`, zero where `s` is clamped to the table.
+    d_fraction: f64,
+}
+
+impl Column {
+    fn at(s: f64) -> Column {
+        let inside_s = (S_MIN..=S_MAX).contains(&s);
+        let s = s.clamp(S_MIN, S_MAX);
+        let span = S_MAX.ln() - S_MIN.ln();
+        let fs = (s.ln() - S_MIN.ln()) / span * S_STEPS as f64;
+        let k = (fs.floor() as usize).min(S_STEPS - 1);
+        Column {
+            k,
+            a: fs - k as f64,
+            d_fraction: if inside_s {
+                S_STEPS as f64 / (span * s)
+            } else {
+                0.0
+            },
+        }
+    }
+}
+
+/// `T(t, s)` and its slopes `∂T/∂t`, `∂T/∂s` (those of the bilinear interpolant), `s` given
+/// by its column.
+fn table_value(t: f64, column: &Column) -> [f64; 3] {
     let table = sqrt_table();
-    let inside_s = (S_MIN..=S_MAX).contains(&s);
-    let s = s.clamp(S_MIN, S_MAX);
     if t.abs() >= T_MAX {
         return [0.0; 3];
     }
-    let span = S_MAX.ln() - S_MIN.ln();
-    let fs = (s.ln() - S_MIN.ln()) / span * S_STEPS as f64;
     let ft = (t + T_MAX) / (2.0 * T_MAX) * T_STEPS as f64;
-    let (ks, kt) = (
-        (fs.floor() as usize).min(S_STEPS - 1),
-        (ft.floor() as usize).min(T_STEPS - 1),
-    );
-    let (a, b) = (fs - ks as f64, ft - kt as f64);
+    let kt = (ft as usize).min(T_STEPS - 1);
+    let (ks, a, b) = (column.k, column.a, ft - kt as f64);
     let at = |k: usize, i: usize| table.values[k * (T_STEPS + 1) + i];
     let (v00, v01, v10, v11) = (
         at(ks, kt),
@@ -140,12 +175,7 @@ fn table_value(t: f64, s: f64) -> [f64; 3] {
     let (low, high) = ((1.0 - b) * v00 + b * v01, (1.0 - b) * v10 + b * v11);
     let value = (1.0 - a) * low + a * high;
     let d_t = ((1.0 - a) * (v01 - v00) + a * (v11 - v10)) * T_STEPS as f64 / (2.0 * T_MAX);
-    let d_s = if inside_s {
-        (high - low) * S_STEPS as f64 / (span * s)
-    } else {
-        0.0
-    };
-    [value, d_t, d_s]
+    [value, d_t, (high - low) * column.d_fraction]
 }
 
 /// 12-point Gauss–Legendre nodes and weights on [−1, 1].
@@ -158,10 +188,28 @@ const GL12: [(f64, f64); 6] = [
     (0.981_560_634_246_719, 0.047_175_336_386_512),
 ];
 
+/// 6-point Gauss–Legendre nodes and weights on [−1, 1].
+const GL6: [(f64, f64); 3] = [
+    (0.238_619_186_083_197, 0.467_913_934_572_691),
+    (0.661_209_386_466_265, 0.360_761_573_048_139),
+    (0.932_469_514_203_152, 0.171_324_492_379_170),
+];
+
+/// The Gauss–Legendre rule (positive halves) for the sliver `[−1, ξa]` under a kernel of
+/// width `s`: 6 points while the sliver is narrower than 1.5 kernel widths (the 12-point
+/// rule's result to 1e-6 there, over θ 0.1–1.5 and s 0.05–1), else 12.
+fn sliver_rule(xi_a: f64, s: f64) -> &'static [(f64, f64)] {
+    if 1.0 + xi_a < 1.5 * s {
+        &GL6
+    } else {
+        &GL12
+    }
+}
+
 /// `∫_{−1}^{ξa} √(1 − ξ²) φ((t − ξ)/s)/s dξ`, with `ξ = −1 + v²` (smooth in `v`), and its
 /// slopes in `t` and `s` (the kernel's: `∂K/∂t = −z K / s`, `∂K/∂s = (z² − 1) K / s` with
-/// `z = (t − ξ)/s`).
-fn sliver(t: f64, s: f64, xi_a: f64) -> [f64; 3] {
+/// `z = (t − ξ)/s`), by the Gauss–Legendre `rule` in `v`.
+fn sliver(t: f64, s: f64, xi_a: f64, rule: &[(f64, f64)]) -> [f64; 3] {
     let top = (1.0 + xi_a).max(0.0).sqrt();
     // Nothing to integrate, or the kernel is more than 7 widths from the sliver.
     if top <= 0.0 || t > xi_a + 7.0 * s || t < -1.0 - 7.0 * s {
@@ -169,7 +217,7 @@ fn sliver(t: f64, s: f64, xi_a: f64) -> [f64; 3] {
     }
     let half = top / 2.0;
     let mut sum = [0.0; 3];
-    for (node, weight) in GL12 {
+    for &(node, weight) in rule {
         for v in [half * (1.0 - node), half * (1.0 + node)] {
             let xi = -1.0 + v * v;
             let z = (t - xi) / s;
@@ -182,11 +230,12 @@ fn sliver(t: f64, s: f64, xi_a: f64) -> [f64; 3] {
     sum.map(|v| v * half)
 }
 
-/// `∫_{a}^{b} ξ φ((t − ξ)/s)/s dξ` and its slopes in `t` and `s`.
-fn blurred_linear(t: f64, s: f64, a: f64, b: f64) -> [f64; 3] {
-    let (za, zb) = ((a - t) / s, (b - t) / s);
-    let (pa, pb) = (normal_pdf(za), normal_pdf(zb));
-    let mass = normal_cdf(zb) - normal_cdf(za);
+/// `∫_{a}^{b} ξ φ((t − ξ)/s)/s dξ` and its slopes in `t` and `s`, given the normal at
+/// `(a − t)/s` and `(b − t)/s`.
+fn blurred_linear(t: f64, s: f64, [a, b]: [f64; 2], [na, nb]: [Normal; 2]) -> [f64; 3] {
+    let (za, zb) = (na.z, nb.z);
+    let (pa, pb) = (na.pdf, nb.pdf);
+    let mass = nb.cdf - na.cdf;
     [
         t * mass + s * (pa - pb),
         mass + (a * pa - b * pb) / s,
@@ -194,50 +243,100 @@ fn blurred_linear(t: f64, s: f64, a: f64, b: f64) -> [f64; 3] {
     ]
 }
 
-/// The four blurred basis functions at `x`: background left, background right, a uniform
-/// (ambient) silhouette, and the Lambert term `max(0, sin θ·ξ + cos θ·√(1 − ξ²))` of a light at
-/// angle `θ` from the viewing direction in the bar's cross-section (clamped where the
-/// surface turns away from the light); and their derivatives, `d[k][j] = ∂ basis_j / ∂ p_k`
-/// for `p = (c, w, σ, θ)`.
+/// What the basis functions of one parameter point `p = (c, w, σ, θ)` share across the
+/// samples: `s = σ/w`, the light's sine and cosine, the table column and the sliver's rule.
+struct Shape {
+    c: f64,
+    w: f64,
+    sigma: f64,
+    s: f64,
+    sin: f64,
+    cos: f64,
+    theta: f64,
+    column: Column,
+    rule: &'static [(f64, f64)],
+}
+
+impl Shape {
+    fn new(p: &SVector<f64, 4>) -> Shape {
+        let (c, w, sigma, theta) = (p[0], p[1], p[2], p[3]);
+        let s = sigma / w;
+        let (sin, cos) = theta.sin_cos();
+        Shape {
+            c,
+            w,
+            sigma,
+            s,
+            sin,
+            cos,
+            theta,
+            column: Column::at(s),
+            rule: sliver_rule(-cos, s),
+        }
+    }
+
+    /// The four blurred basis functions at `x`: background left, background right, a uniform
+    /// (ambient) silhouette, and the Lambert term `max(0, sin θ·ξ + cos θ·√(1 − ξ²))` of a
+    /// light at angle `θ` from the viewing direction in the bar's cross-section (clamped
+    /// where the surface turns away from the light); and their derivatives,
+    /// `d[k][j] = ∂ basis_j / ∂ p_k` for `p = (c, w, σ, θ)`.
+    fn basis(&self, x: f64) -> ([f64; 4], [[f64; 4]; 4]) {
+        let Shape {
+            w,
+            sigma,
+            s,
+            sin,
+            cos,
+            ..
+        } = *self;
+        let t = (x - self.c) / w;
+        // The limbs at ξ = ∓1: z = (−1 − t)/s = (c − w − x)/σ on the left, (t − 1)/s on the
+        // right.
+        let (n_left, n_right) = (Normal::at((-1.0 - t) / s), Normal::at((t - 1.0) / s));
+        let (left, right) = (n_left.cdf, n_right.cdf);
+        let inside = 1.0 - left - right;
+        let (p_left, p_right) = (n_left.pdf / sigma, n_right.pdf / sigma);
+        let d_left = [p_left, -p_left, -p_left * n_left.z, 0.0];
+        let d_right = [-p_right, -p_right, -p_right * n_right.z, 0.0];
+        let table = table_value(t, &self.column);
+        // The lit part of the half-disc: `linear` is ∫ ξ K, `root` ∫ √(1 − ξ²) K over it, each
+        // with its slopes in (t, s).
+        let (linear, root) = if self.theta >= 0.0 {
+            // Lit over [−cos θ, 1].
+            let cut = sliver(t, s, -cos, self.rule);
+            let ends = [Normal::at((-cos - t) / s), n_right.mirrored()];
+            (
+                blurred_linear(t, s, [-cos, 1.0], ends),
+                [0, 1, 2].map(|k| table[k] - cut[k]),
+            )
+        } else {
+            // Lit over [−1, cos θ]: the mirror image.
+            let cut = sliver(-t, s, -cos, self.rule);
+            let ends = [n_left, Normal::at((cos - t) / s)];
+            (
+                blurred_linear(t, s, [-1.0, cos], ends),
+                [table[0] - cut[0], table[1] + cut[1], table[2] - cut[2]],
+            )
+        };
+        let lambert = sin * linear[0] + cos * root[0];
+        let (l_t, l_s) = (
+            sin * linear[1] + cos * root[1],
+            sin * linear[2] + cos * root[2],
+        );
+        // The lit limit moves with θ where the integrand is zero: only the integrand's
+        // derivative.
+        let l_theta = cos * linear[0] - sin * root[0];
+        let d_lambert = [-l_t / w, -(t * l_t + s * l_s) / w, l_s / w, l_theta];
+        let d =
+            std::array::from_fn(|k| [d_left[k], d_right[k], -d_left[k] - d_right[k], d_lambert[k]]);
+        ([left, right, inside, lambert], d)
+    }
+}
+
+/// The basis at `x` for `(c, w, σ, θ)` (the tests' entry).
+#[cfg(test)]
 fn basis(x: f64, c: f64, w: f64, sigma: f64, theta: f64) -> ([f64; 4], [[f64; 4]; 4]) {
-    let (a, b) = (c - w, c + w);
-    let (z_left, z_right) = ((a - x) / sigma, (x - b) / sigma);
-    let left = normal_cdf(z_left);
-    let right = normal_cdf(z_right);
-    let inside = 1.0 - left - right;
-    let (p_left, p_right) = (normal_pdf(z_left) / sigma, normal_pdf(z_right) / sigma);
-    let d_left = [p_left, -p_left, -p_left * z_left, 0.0];
-    let d_right = [-p_right, -p_right, -p_right * z_right, 0.0];
-    let (t, s) = ((x - c) / w, sigma / w);
-    let (sin, cos) = theta.sin_cos();
-    let table = table_value(t, s);
-    // The lit part of the half-disc: `linear` is ∫ ξ K, `root` ∫ √(1 − ξ²) K over it, each
-    // with its slopes in (t, s).
-    let (linear, root) = if theta >= 0.0 {
-        // Lit over [−cos θ, 1].
-        let cut = sliver(t, s, -cos);
-        (
-            blurred_linear(t, s, -cos, 1.0),
-            [0, 1, 2].map(|k| table[k] - cut[k]),
-        )
-    } else {
-        // Lit over [−1, cos θ]: the mirror image.
-        let cut = sliver(-t, s, -cos);
-        (
-            blurred_linear(t, s, -1.0, cos),
-            [table[0] - cut[0], table[1] + cut[1], table[2] - cut[2]],
-        )
-    };
-    let lambert = sin * linear[0] + cos * root[0];
-    let (l_t, l_s) = (
-        sin * linear[1] + cos * root[1],
-        sin * linear[2] + cos * root[2],
-    );
-    // The lit limit moves with θ where the integrand is zero: only the integrand's derivative.
-    let l_theta = cos * linear[0] - sin * root[0];
-    let d_lambert = [-l_t / w, -(t * l_t + s * l_s) / w, l_s / w, l_theta];
-    let d = std::array::from_fn(|k| [d_left[k], d_right[k], -d_left[k] - d_right[k], d_lambert[k]]);
-    ([left, right, inside, lambert], d)
+    Shape::new(&SVector::<f64, 4>::new(c, w, sigma, theta)).basis(x)
 }
 
 /// One profile's samples: signed position across the bar (px) and grey level.
@@ -288,8 +387,9 @@ fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<Projection> {
     let mut slopes = Vec::with_capacity(n);
     let mut normal = SMatrix::<f64, 4, 4>::zeros();
     let mut rhs = SVector::<f64, 4>::zeros();
+    let shape = Shape::new(p);
     for (&x, &y) in samples.x.iter().zip(&samples.value) {
-        let (row, d) = basis(x, p[0], p[1], p[2], p[3]);
+        let (row, d) = shape.basis(x);
         let v = SVector::<f64, 4>::from(row);
         normal += v * v.transpose();
         rhs += v * y;
