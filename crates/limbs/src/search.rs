@@ -46,12 +46,17 @@ impl Gradient {
 
     /// Gradient at `p` (bilinear), zero outside.
     fn at(&self, p: Vector2<f64>) -> Vector2<f64> {
-        let (x, y) = (p.x.floor(), p.y.floor());
-        if x < 0.0 || y < 0.0 || x + 1.0 >= self.width as f64 || y + 1.0 >= self.height as f64 {
+        // Truncation is the floor here (negative coordinates are outside): `floor` itself is a
+        // call into libm without SSE 4.1, 3 % of the limb stage.
+        if !(p.x >= 0.0 && p.y >= 0.0) {
             return Vector2::zeros();
         }
-        let (a, b) = ((p.x - x) as f32, (p.y - y) as f32);
-        let i = y as usize * self.width + x as usize;
+        let (x, y) = (p.x as usize, p.y as usize);
+        if x + 1 >= self.width || y + 1 >= self.height {
+            return Vector2::zeros();
+        }
+        let (a, b) = ((p.x - x as f64) as f32, (p.y - y as f64) as f32);
+        let i = y * self.width + x;
         let (g00, g10, g01, g11) = (
             self.g[i],
             self.g[i + 1],
