@@ -21,31 +21,49 @@ use crate::predict::{BarPrediction, Station};
 
 /// A grey image as `f32`, with its smoothed gradient.
 pub struct Gradient {
+    /// The grid the gradient is stored on: every `step`-th pixel of the image.
     pub width: usize,
     pub height: usize,
-    /// `(∂x, ∂y)` per pixel, interleaved: a bilinear lookup reads one neighbourhood.
+    step: usize,
+    /// `(∂x, ∂y)` per grid point, interleaved: a bilinear lookup reads one neighbourhood.
     g: Vec<[f32; 2]>,
 }
 
 impl Gradient {
-    /// Central differences of the image smoothed by a Gaussian of `sigma` px.
-    pub fn new(image: &[f32], width: usize, height: usize, sigma: f64) -> Gradient {
-        let smooth = blur(image, width, height, sigma);
-        let mut g = vec![[0.0; 2]; width * height];
-        for y in 1..height.saturating_sub(1) {
-            for x in 1..width - 1 {
-                let i = y * width + x;
+    /// Central differences of the image smoothed by a Gaussian of `sigma` px, kept at every
+    /// `step`-th pixel in each direction (a smoothing of σ ≥ 2·step passes nothing the
+    /// coarser grid would alias: the Gaussian's response at its Nyquist frequency is below
+    /// 1e-3, and the lookups of a 4× smaller gradient stay in cache).
+    pub fn new(image: &[f32], width: usize, height: usize, sigma: f64, step: usize) -> Gradient {
+        let (smooth, w, h) = blur(image, width, height, sigma, step);
+        let mut g = vec![[0.0; 2]; w * h];
+        let scale = 0.5 / step as f32;
+        for y in 1..h.saturating_sub(1) {
+            for x in 1..w - 1 {
+                let i = y * w + x;
                 g[i] = [
-                    0.5 * (smooth[i + 1] - smooth[i - 1]),
-                    0.5 * (smooth[i + width] - smooth[i - width]),
+                    scale * (smooth[i + 1] - smooth[i - 1]),
+                    scale * (smooth[i + w] - smooth[i - w]),
                 ];
             }
         }
-        Gradient { width, height, g }
+        Gradient {
+            width: w,
+            height: h,
+            step,
+            g,
+        }
     }
 
-    /// Gradient at `p` (bilinear), zero outside.
+    /// Gradient at `p` (image pixels; bilinear on the grid), zero outside. Inlined: the
+    /// search calls it some 4 million times per photo.
+    #[inline(always)]
     fn at(&self, p: Vector2<f64>) -> Vector2<f64> {
+        let p = if self.step == 1 {
+            p
+        } else {
+            p * (1.0 / self.step as f64)
+        };
         // Truncation is the floor here (negative coordinates are outside): `floor` itself is a
         // call into libm without SSE 4.1, 3 % of the limb stage.
         if !(p.x >= 0.0 && p.y >= 0.0) {
@@ -79,7 +97,15 @@ impl Gradient {
     }
 }
 
-fn blur(image: &[f32], width: usize, height: usize, sigma: f64) -> Vec<f32> {
+/// The image smoothed by a Gaussian of `sigma` px at every `step`-th pixel in each direction,
+/// and the size of that grid.
+fn blur(
+    image: &[f32],
+    width: usize,
+    height: usize,
+    sigma: f64,
+    step: usize,
+) -> (Vec<f32>, usize, usize) {
     let radius = (3.0 * sigma).ceil() as usize;
     let kernel: Vec<f32> = (0..=2 * radius)
         .map(|i| {
@@ -89,40 +115,41 @@ fn blur(image: &[f32], width: usize, height: usize, sigma: f64) -> Vec<f32> {
         .collect();
     let total: f32 = kernel.iter().sum();
     let kernel: Vec<f32> = kernel.iter().map(|k| k / total).collect();
+    let (w, h) = (width.div_ceil(step), height.div_ceil(step));
     // Separable passes, borders clamped; every pixel sums its taps in kernel order.
-    // Along x, row by row: the interior without the clamp.
-    let mut across = vec![0.0; width * height];
-    for (row, out) in image
-        .chunks_exact(width)
-        .zip(across.chunks_exact_mut(width))
-    {
-        for (x, value) in out.iter_mut().enumerate() {
+    // Along x, row by row, at the grid's columns: the interior without the clamp.
+    let mut across = vec![0.0; w * height];
+    for (row, out) in image.chunks_exact(width).zip(across.chunks_exact_mut(w)) {
+        for (column, value) in out.iter_mut().enumerate() {
+            let x = column * step;
             let mut sum = 0.0;
             if x >= radius && x + radius < width {
-                for (w, v) in kernel.iter().zip(&row[x - radius..=x + radius]) {
-                    sum += w * v;
+                for (weight, v) in kernel.iter().zip(&row[x - radius..=x + radius]) {
+                    sum += weight * v;
                 }
             } else {
-                for (k, w) in kernel.iter().enumerate() {
+                for (k, weight) in kernel.iter().enumerate() {
                     let i = (x + k).saturating_sub(radius).min(width - 1);
-                    sum += w * row[i];
+                    sum += weight * row[i];
                 }
             }
             *value = sum;
         }
     }
-    // Along y: whole rows at a time (the same per-pixel order, over contiguous memory).
-    let mut out = vec![0.0; width * height];
-    for (y, target) in out.chunks_exact_mut(width).enumerate() {
-        for (k, w) in kernel.iter().enumerate() {
+    // Along y, at the grid's rows: whole rows at a time (the same per-pixel order, over
+    // contiguous memory).
+    let mut out = vec![0.0; w * h];
+    for (row, target) in out.chunks_exact_mut(w).enumerate() {
+        let y = row * step;
+        for (k, weight) in kernel.iter().enumerate() {
             let source = (y + k).saturating_sub(radius).min(height - 1);
-            let row = &across[source * width..(source + 1) * width];
-            for (t, v) in target.iter_mut().zip(row) {
-                *t += w * v;
+            let line = &across[source * w..(source + 1) * w];
+            for (t, v) in target.iter_mut().zip(line) {
+                *t += weight * v;
             }
         }
     }
-    out
+    (out, w, h)
 }
 
 /// A rigid motion of the image plane (rotation about `pivot`, then a shift) with an offset
@@ -214,16 +241,16 @@ pub struct Gradients {
     pub fine: Gradient,
     /// σ 2.5 px: around the candidates of the wide stages, at 3 px steps.
     pub broad: Gradient,
-    /// σ 5 px: the wide stages' whole ranges, at 6 px steps.
+    /// σ 5 px, on every second pixel: the wide stages' whole ranges, at 6 px steps.
     pub coarse: Gradient,
 }
 
 impl Gradients {
     pub fn new(image: &[f32], width: usize, height: usize) -> Gradients {
         Gradients {
-            fine: Gradient::new(image, width, height, 1.0),
-            broad: Gradient::new(image, width, height, 2.5),
-            coarse: Gradient::new(image, width, height, 5.0),
+            fine: Gradient::new(image, width, height, 1.0, 1),
+            broad: Gradient::new(image, width, height, 2.5, 1),
+            coarse: Gradient::new(image, width, height, 5.0, 2),
         }
     }
 }
