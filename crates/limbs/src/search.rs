@@ -383,8 +383,9 @@ pub fn locate(
     let global = best.1;
     let mut placed: Vec<Vec<Station>> = bars.iter().map(|s| moved(s, &global)).collect();
 
-    // 2. Each leg, both bars together: 6 px and 1° over the range on the coarse gradient;
-    //    3 px and 0.5° around the best maxima on the broad one; then, on the fine gradient,
+    // 2. Each leg, both bars together: 6 px and 1° over the range on the coarse gradient (the
+    //    bars' width not varied); 3 px and 0.5° around the best maxima on the broad one, the
+    //    width too; then, on the fine gradient,
     //    the leg's rotation and width with each bar's own offset.
     for leg in 0..4 {
         let members: Vec<usize> = (0..predicted.len())
@@ -411,12 +412,14 @@ pub fn locate(
         let n_rot = range.leg_rotation_deg.round().max(0.0) as usize;
         let factors = [0.85, 1.0, 1.15];
         let widths = [0.8, 1.0, 1.25];
-        let shape = [2 * n_rot + 1, 2 * n_off + 1, factors.len(), widths.len()];
-        let at = |c: [usize; 4]| LegMove {
+        // The coarse grid leaves the width at the prediction's: a width 20 % off moves the
+        // limbs by ~1 px, which the coarse gradient (σ 5 px) does not tell apart.
+        let shape = [2 * n_rot + 1, 2 * n_off + 1, factors.len()];
+        let at = |c: [usize; 3]| LegMove {
             angle_deg: c[0] as f64 - n_rot as f64,
             offset: (c[1] as f64 - n_off as f64) * 6.0,
             spacing: factors[c[2]],
-            width: widths[c[3]],
+            width: 1.0,
         };
         let mut best = (f64::NEG_INFINITY, LegMove::identity());
         let coarse_score = |c| leg_score(coarse, &at(c), 6);
