@@ -60,7 +60,7 @@ fn offsets(to_light: Vector3<f64>, floor: f64, blur: f64) -> (f64, f64, f64) {
     let truth = stations(&camera, &top, &u, (bottom - top).norm(), r);
     let (mut first, mut second, mut count) = (0.0, 0.0, 0.0);
     for s in &truth {
-        let Ok(pair) = limb_pair(&photo, s, None) else {
+        let Ok(pair) = limb_pair(&photo, s, None, 1.0) else {
             continue;
         };
         if count < 3.0 {

@@ -68,11 +68,13 @@ pub enum StationReject {
     PoorFit,
 }
 
-/// Fits one station: limbs, blur and light angle; or the limbs only, with `(σ, θ)` held.
+/// Fits one station: limbs, blur and light angle; or the limbs only, with `(σ, θ)` held. The
+/// fit starts from the searched centre and `width_start` times the searched half-width.
 pub fn limb_pair(
     photo: &Photo,
     s: &Station,
     shape: Option<(f64, f64)>,
+    width_start: f64,
 ) -> Result<LimbPair, StationReject> {
     let reach = s.half_width + BACKGROUND_MARGIN_PX + STATION_SPACING_PX;
     if s.centre.x < reach
@@ -92,7 +94,14 @@ pub fn limb_pair(
     let f = starts
         .iter()
         .filter_map(|(sigma, theta)| {
-            fit(&samples, 0.0, s.half_width, *sigma, *theta, shape.is_none())
+            fit(
+                &samples,
+                0.0,
+                s.half_width * width_start,
+                *sigma,
+                *theta,
+                shape.is_none(),
+            )
         })
         .min_by(|a, b| a.rms.total_cmp(&b.rms))
         .ok_or(StationReject::NoFit)?;

@@ -226,13 +226,14 @@ pub fn measure_photo(
         // First pass with the blur and light angle free, at every 5th station of the bar (by
         // its place on the bar, so that one station more or less in the clear changes no
         // other), then all stations with the bar's medians.
-        let first: Vec<(usize, f64, f64)> = clear
+        let first: Vec<(usize, f64, f64, f64)> = clear
             .iter()
             .filter(|(k, _)| k % 5 == 0)
             .filter_map(|(k, s)| {
-                limb_pair(&photo, s, None)
-                    .ok()
-                    .map(|p| (*k, p.sigma, p.theta))
+                limb_pair(&photo, s, None, 1.0).ok().map(|p| {
+                    let ratio = (p.points[1] - p.points[0]).norm() / (2.0 * s.half_width);
+                    (*k, p.sigma, p.theta, ratio)
+                })
             })
             .collect();
         if first.len() < 3 {
@@ -260,11 +261,14 @@ pub fn measure_photo(
             .map(|f| (f.0 as f64, f.2))
             .collect();
         let theta_at = robust_line(&angles);
+        // The held fits start from the first pass's width (the search places the limbs where
+        // the gradient peaks, inside a shaded bar's silhouette).
+        let ratio = median(first.iter().map(|f| f.3).collect());
         let pairs: Vec<_> = clear
             .iter()
             .filter_map(|(k, s)| {
                 let shape = Some((sigma, theta_at(*k as f64)));
-                limb_pair(&photo, s, shape).ok()
+                limb_pair(&photo, s, shape, ratio).ok()
             })
             .collect();
         if pairs.len() < MIN_STATIONS {
