@@ -496,7 +496,7 @@ fn descend(
             if let Some(trial) = project(samples, &q) {
                 let c = trial.cost();
                 if c < current {
-                    small = step.norm() < 1e-4 || (current - c) < 1e-7 * current;
+                    small = step.norm() < 1e-3 || (current - c) < 1e-7 * current;
                     p = q;
                     current = c;
                     at_p = trial;
