@@ -78,7 +78,10 @@ fn sqrt_table() -> &'static SqrtTable {
     TABLE.get_or_init(|| {
         // Gauss–Chebyshev of the second kind integrates √(1 − ξ²) f(ξ) with the weight exactly.
         let nodes = 600;
+        // In increasing ξ, so that each t sums only the nodes within 9 kernel widths (the
+        // rest add below 1e-17 each; the table's build was 5 % of the limb stage).
         let quad: Vec<(f64, f64)> = (1..=nodes)
+            .rev()
             .map(|i| {
                 let angle = i as f64 * std::f64::consts::PI / (nodes as f64 + 1.0);
                 (
@@ -98,7 +101,10 @@ fn sqrt_table() -> &'static SqrtTable {
                     // closed-form edge near them would matter less than 1e-3.
                     sharp_blur(t, s)
                 } else {
-                    quad.iter()
+                    let low = quad.partition_point(|(xi, _)| *xi < t - 9.0 * s);
+                    let high = quad.partition_point(|(xi, _)| *xi <= t + 9.0 * s);
+                    quad[low..high]
+                        .iter()
                         .map(|(xi, w)| w * normal_pdf((t - xi) / s) / s)
                         .sum::<f64>()
                 };
