@@ -117,23 +117,41 @@ fn blur(
     let kernel: Vec<f32> = kernel.iter().map(|k| k / total).collect();
     let (w, h) = (width.div_ceil(step), height.div_ceil(step));
     // Separable passes, borders clamped; every pixel sums its taps in kernel order.
-    // Along x, row by row, at the grid's columns: the interior without the clamp.
+    // Along x, row by row, at the grid's columns: on the full grid the interior a tap at a
+    // time over all its columns (the same per-pixel order, in a loop the compiler
+    // vectorizes), on a coarser one column by column; the columns within the radius of the
+    // ends with the clamp.
+    let end = (width.saturating_sub(radius)).div_ceil(step).min(w);
+    let interior = radius.div_ceil(step).min(end)..end;
     let mut across = vec![0.0; w * height];
     for (row, out) in image.chunks_exact(width).zip(across.chunks_exact_mut(w)) {
-        for (column, value) in out.iter_mut().enumerate() {
-            let x = column * step;
-            let mut sum = 0.0;
-            if x >= radius && x + radius < width {
+        if step == 1 && !interior.is_empty() {
+            let first = interior.start - radius;
+            let n = interior.len();
+            for (k, weight) in kernel.iter().enumerate() {
+                let taps = &row[first + k..first + k + n];
+                for (value, v) in out[interior.clone()].iter_mut().zip(taps) {
+                    *value += weight * v;
+                }
+            }
+        } else {
+            for column in interior.clone() {
+                let x = column * step;
+                let mut sum = 0.0;
                 for (weight, v) in kernel.iter().zip(&row[x - radius..=x + radius]) {
                     sum += weight * v;
                 }
-            } else {
-                for (k, weight) in kernel.iter().enumerate() {
-                    let i = (x + k).saturating_sub(radius).min(width - 1);
-                    sum += weight * row[i];
-                }
+                out[column] = sum;
             }
-            *value = sum;
+        }
+        for column in (0..interior.start).chain(interior.end..w) {
+            let x = column * step;
+            let mut sum = 0.0;
+            for (k, weight) in kernel.iter().enumerate() {
+                let i = (x + k).saturating_sub(radius).min(width - 1);
+                sum += weight * row[i];
+            }
+            out[column] = sum;
         }
     }
     // Along y, at the grid's rows: whole rows at a time (the same per-pixel order, over
@@ -571,6 +589,52 @@ impl LegMove {
             spacing: self.spacing,
             spacing_dir: normal,
             width: self.width,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The separable blur against the direct double sum with clamped borders, on images wider
+    /// and narrower than the kernel, on the full grid and on every second pixel.
+    #[test]
+    fn the_blur_is_the_clamped_gaussian_on_its_grid() {
+        for (width, height, sigma, step) in [
+            (37, 23, 1.0, 1),
+            (37, 23, 2.5, 2),
+            (41, 30, 5.0, 2),
+            (9, 7, 5.0, 1),
+            (9, 7, 2.5, 2),
+        ] {
+            let image: Vec<f32> = (0..width * height)
+                .map(|i| ((i * 7919) % 251) as f32 + (i % width) as f32)
+                .collect();
+            let (got, w, h) = blur(&image, width, height, sigma, step);
+            assert_eq!((w, h), (width.div_ceil(step), height.div_ceil(step)));
+            let radius = (3.0 * sigma).ceil() as i64;
+            let weight = |d: i64| (-((d * d) as f64) / (2.0 * sigma * sigma)).exp();
+            let total: f64 = (-radius..=radius).map(weight).sum();
+            for row in 0..h {
+                for column in 0..w {
+                    let (x, y) = ((column * step) as i64, (row * step) as i64);
+                    let mut expected = 0.0;
+                    for dy in -radius..=radius {
+                        for dx in -radius..=radius {
+                            let xx = (x + dx).clamp(0, width as i64 - 1) as usize;
+                            let yy = (y + dy).clamp(0, height as i64 - 1) as usize;
+                            expected += weight(dx) * weight(dy) / (total * total)
+                                * image[yy * width + xx] as f64;
+                        }
+                    }
+                    let value = got[row * w + column] as f64;
+                    assert!(
+                        (value - expected).abs() < 1e-4 * (1.0 + expected.abs()),
+                        "{width}×{height} σ {sigma} step {step} at ({column}, {row}): {value} vs {expected}"
+                    );
+                }
+            }
         }
     }
 }
