@@ -37,6 +37,14 @@ impl Normal {
     /// 7.1.26, `e^{−x²}` times a polynomial in `1/(1 + p x)` (absolute error below 7.5e-8 in
     /// `Φ`: enough for a profile model).
     fn at(z: f64) -> Normal {
+        // Beyond 9: Φ is 0 or 1 and φ 0 to 1e-18 (most samples are that far from one limb).
+        if z.abs() > 9.0 {
+            return Normal {
+                z,
+                cdf: if z < 0.0 { 0.0 } else { 1.0 },
+                pdf: 0.0,
+            };
+        }
         let gauss = (-0.5 * z * z).exp();
         let t = 1.0 / (1.0 + 0.327_591_1 * z.abs() * std::f64::consts::FRAC_1_SQRT_2);
         let tail = 0.5
