@@ -209,11 +209,20 @@ const GL6: [(f64, f64); 3] = [
     (0.932_469_514_203_152, 0.171_324_492_379_170),
 ];
 
+/// 4-point Gauss–Legendre nodes and weights on [−1, 1].
+const GL4: [(f64, f64); 2] = [
+    (0.339_981_043_584_856, 0.652_145_154_862_546),
+    (0.861_136_311_594_053, 0.347_854_845_137_454),
+];
+
 /// The Gauss–Legendre rule (positive halves) for the sliver `[−1, ξa]` under a kernel of
-/// width `s`: 6 points while the sliver is narrower than 1.5 kernel widths (the 12-point
-/// rule's result to 1e-6 there, over θ 0.1–1.5 and s 0.05–1), else 12.
+/// width `s`: 4 points while the sliver is narrower than half a kernel width, 6 while it is
+/// narrower than 1.5, else 12 (each the 12-point rule's result to 1e-6 where it is used,
+/// over θ 0.1–1.5 and s 0.05–1).
 fn sliver_rule(xi_a: f64, s: f64) -> &'static [(f64, f64)] {
-    if 1.0 + xi_a < 1.5 * s {
+    if 1.0 + xi_a < 0.5 * s {
+        &GL4
+    } else if 1.0 + xi_a < 1.5 * s {
         &GL6
     } else {
         &GL12
