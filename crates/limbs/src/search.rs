@@ -229,6 +229,69 @@ impl Gradient {
     }
 }
 
+impl Gradient {
+    /// The whole-photo score, `Σ_bars |Σ_limb points g(p + d)·v|`, for every shift
+    /// `d = (i − n, k − n)·spacing_px` with `i, k` in `0..=2n` (index `i·(2n + 1) + k`, `k`
+    /// fastest), given each bar's limb points `p` and signed normals `v`. `spacing_px` must
+    /// be a whole number of grid cells: every shift of a point then reads the grid at the
+    /// same fractions, so the bilinear weights are computed once per point.
+    fn shifted_scores(
+        &self,
+        bars: &[Vec<(Vector2<f64>, Vector2<f64>)>],
+        n: usize,
+        spacing_px: f64,
+    ) -> Vec<f64> {
+        let cells = (spacing_px / self.step as f64).round() as i64;
+        debug_assert_eq!(cells as f64 * self.step as f64, spacing_px);
+        let side = 2 * n + 1;
+        let mut total = vec![0.0; side * side];
+        let mut bar = vec![0.0f64; side * side];
+        let (width, height) = (self.width as i64, self.height as i64);
+        for points in bars {
+            bar.iter_mut().for_each(|v| *v = 0.0);
+            for (p, v) in points {
+                let q = (p - Vector2::repeat(n as f64 * spacing_px)) / self.step as f64;
+                let (x0, y0) = (q.x.floor(), q.y.floor());
+                let (a, b) = ((q.x - x0) as f32, (q.y - y0) as f32);
+                let weights = [(1.0 - a) * (1.0 - b), a * (1.0 - b), (1.0 - a) * b, a * b];
+                let (x0, y0) = (x0 as i64, y0 as i64);
+                for i in 0..side {
+                    let x = x0 + i as i64 * cells;
+                    if x < 0 || x + 1 >= width {
+                        continue;
+                    }
+                    for k in 0..side {
+                        let y = y0 + k as i64 * cells;
+                        if y < 0 || y + 1 >= height {
+                            continue;
+                        }
+                        let at = (y * width + x) as usize;
+                        let w = self.width;
+                        let cell = [
+                            self.g[at],
+                            self.g[at + 1],
+                            self.g[at + w],
+                            self.g[at + w + 1],
+                        ];
+                        let mix = |c: usize| {
+                            weights
+                                .iter()
+                                .zip(&cell)
+                                .map(|(weight, g)| weight * g[c])
+                                .sum::<f32>()
+                        };
+                        bar[i * side + k] += mix(0) as f64 * v.x + mix(1) as f64 * v.y;
+                    }
+                }
+            }
+            for (t, b) in total.iter_mut().zip(&bar) {
+                *t += b.abs();
+            }
+        }
+        total
+    }
+}
+
 /// Search ranges of the coarse stages.
 #[derive(Clone, Copy, Debug)]
 pub struct SearchRange {
@@ -273,13 +336,10 @@ impl Gradients {
     }
 }
 
-/// Scores every point of a grid of `shape` and returns the `count` best local maxima, a point
-/// being a maximum when no neighbour (in every dimension, diagonals included) scores more.
-fn grid_maxima<const D: usize>(
-    shape: [usize; D],
-    score: impl Fn([usize; D]) -> f64,
-    count: usize,
-) -> Vec<[usize; D]> {
+/// The `count` best local maxima of `scores` on a grid of `shape` (row-major, the last
+/// dimension fastest), a point being a maximum when no neighbour (in every dimension,
+/// diagonals included) scores more.
+fn grid_maxima<const D: usize>(shape: [usize; D], scores: &[f64], count: usize) -> Vec<[usize; D]> {
     let index_of = |c: &[usize; D]| c.iter().zip(&shape).fold(0, |i, (c, n)| i * n + c);
     let coordinates = |mut i: usize| {
         let mut c = [0; D];
@@ -289,9 +349,7 @@ fn grid_maxima<const D: usize>(
         }
         c
     };
-    let scores: Vec<f64> = (0..shape.iter().product())
-        .map(|i| score(coordinates(i)))
-        .collect();
+    debug_assert_eq!(scores.len(), shape.iter().product::<usize>());
     let mut maxima: Vec<(f64, [usize; D])> = Vec::new();
     for (i, &score) in scores.iter().enumerate() {
         let c = coordinates(i);
@@ -323,6 +381,20 @@ fn grid_maxima<const D: usize>(
     }
     maxima.sort_by(|a, b| b.0.total_cmp(&a.0));
     maxima.into_iter().take(count).map(|m| m.1).collect()
+}
+
+/// Every point of a grid of `shape` scored, in `grid_maxima`'s order.
+fn grid_scores<const D: usize>(shape: [usize; D], score: impl Fn([usize; D]) -> f64) -> Vec<f64> {
+    (0..shape.iter().product())
+        .map(|mut i| {
+            let mut c = [0; D];
+            for d in (0..D).rev() {
+                c[d] = i % shape[d];
+                i /= shape[d];
+            }
+            score(c)
+        })
+        .collect()
 }
 
 /// Local maxima of the wide stages looked at again.
@@ -362,12 +434,27 @@ pub fn locate(
             Vector2::new(i as f64 - n_shift as f64, k as f64 - n_shift as f64) * 6.0,
         )
     };
+    // Each rotation's shifts at once: whole grid cells of the coarse gradient.
+    let mut scores = Vec::with_capacity(shape.iter().product());
+    for r in 0..shape[0] {
+        let rotated = whole(r as f64 - n_rot as f64, Vector2::zeros());
+        let limbs: Vec<Vec<(Vector2<f64>, Vector2<f64>)>> = bars
+            .iter()
+            .map(|stations| {
+                moved(stations, &rotated)
+                    .iter()
+                    .step_by(12)
+                    .flat_map(|s| {
+                        let reach = s.normal * s.half_width;
+                        [(s.centre - reach, s.normal), (s.centre + reach, -s.normal)]
+                    })
+                    .collect()
+            })
+            .collect();
+        scores.extend(coarse.shifted_scores(&limbs, n_shift, 6.0));
+    }
     let mut best = (f64::NEG_INFINITY, Move::identity());
-    let coarse_score = |c| {
-        let (angle, shift) = at(c);
-        total(coarse, &whole(angle, shift), 12)
-    };
-    for c in grid_maxima(shape, coarse_score, CANDIDATES) {
+    for c in grid_maxima(shape, &scores, CANDIDATES) {
         let (angle, shift) = at(c);
         for dr in [-0.5, 0.0, 0.5] {
             for di in [-3.0, 0.0, 3.0] {
@@ -440,8 +527,8 @@ pub fn locate(
             width: 1.0,
         };
         let mut best = (f64::NEG_INFINITY, LegMove::identity());
-        let coarse_score = |c| leg_score(coarse, &at(c), 6);
-        for c in grid_maxima(shape, coarse_score, CANDIDATES) {
+        let scores = grid_scores(shape, |c| leg_score(coarse, &at(c), 6));
+        for c in grid_maxima(shape, &scores, CANDIDATES) {
             let start = at(c);
             for dr in [-0.5, 0.0, 0.5] {
                 for d_off in [-3.0, 0.0, 3.0] {
@@ -634,6 +721,68 @@ mod tests {
                         "{width}×{height} σ {sigma} step {step} at ({column}, {row}): {value} vs {expected}"
                     );
                 }
+            }
+        }
+    }
+
+    /// The whole-photo stage's shortcut gives the scores of the moves it stands for.
+    #[test]
+    fn shifted_scores_are_the_moved_scores() {
+        let (width, height) = (160, 120);
+        let image: Vec<f32> = (0..width * height)
+            .map(|i| {
+                let (x, y) = ((i % width) as f32, (i / width) as f32);
+                // Two dark bars and a ripple.
+                let bar = |c: f32, d: f32| if (d - c).abs() < 5.0 { -80.0 } else { 0.0 };
+                150.0 + bar(60.0, x + 0.2 * y) + bar(110.0, x - 0.1 * y) + 10.0 * (0.3 * x).sin()
+            })
+            .collect();
+        let gradient = Gradient::new(&image, width, height, 5.0, 2);
+        let bar = |x0: f64, slope: f64| -> Vec<Station> {
+            (0..8)
+                .map(|k| {
+                    let y = 20.0 + 10.0 * k as f64;
+                    let normal = Vector2::new(1.0, slope).normalize();
+                    Station {
+                        s: k as f64,
+                        centre: Vector2::new(x0 - slope * y, y),
+                        normal,
+                        half_width: 5.3,
+                    }
+                })
+                .collect()
+        };
+        let bars = [bar(58.0, 0.2), bar(113.0, -0.1)];
+        let limbs: Vec<Vec<(Vector2<f64>, Vector2<f64>)>> = bars
+            .iter()
+            .map(|stations| {
+                stations
+                    .iter()
+                    .flat_map(|s| {
+                        let reach = s.normal * s.half_width;
+                        [(s.centre - reach, s.normal), (s.centre + reach, -s.normal)]
+                    })
+                    .collect()
+            })
+            .collect();
+        let n = 5;
+        let scores = gradient.shifted_scores(&limbs, n, 6.0);
+        // Something to compare: the bars score, and differently under different shifts.
+        let highest = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let lowest = scores.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(highest > 100.0 && highest > 3.0 * lowest, "{lowest}..{highest}");
+        for i in 0..=2 * n {
+            for k in 0..=2 * n {
+                let m = Move {
+                    shift: Vector2::new(i as f64 - n as f64, k as f64 - n as f64) * 6.0,
+                    ..Move::identity()
+                };
+                let expected: f64 = bars.iter().map(|b| gradient.moved_score(b, &m, 1)).sum();
+                let got = scores[i * (2 * n + 1) + k];
+                assert!(
+                    (got - expected).abs() <= 1e-6 * (1.0 + expected.abs()),
+                    "shift {i}, {k}: {got} vs {expected}"
+                );
             }
         }
     }
