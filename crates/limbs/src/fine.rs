@@ -7,8 +7,16 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 use crate::predict::{Station, STATION_SPACING_PX};
 use crate::profile::{fit, Samples};
 
-/// Pixels this far outside the bar on each side enter the profile, px.
-const BACKGROUND_MARGIN_PX: f64 = 6.0;
+/// Pixels this far outside the bar on each side enter the profile of the first pass, px (the
+/// blur not yet known).
+const FIRST_MARGIN_PX: f64 = 6.0;
+
+/// The margin once the bar's blur `sigma` is known: the blurred edge's whole tail and a
+/// pixel, no more (the background is taken constant on each side; on a textured floor, every
+/// pixel farther out adds texture to the limbs).
+fn margin_px(sigma: f64) -> f64 {
+    (3.0 * sigma + 1.0).clamp(3.0, 6.0)
+}
 
 /// A grey photo as `f64` rows.
 pub struct Photo<'a> {
@@ -29,10 +37,10 @@ pub struct LimbPair {
 
 /// The pixels around a station: position across the bar (px from the station centre along its
 /// normal) and grey level, for a piece of bar one station long.
-fn samples_at(photo: &Photo, s: &Station) -> Samples {
+fn samples_at(photo: &Photo, s: &Station, margin_px: f64) -> Samples {
     let along = Vector2::new(-s.normal.y, s.normal.x);
     let half_length = STATION_SPACING_PX / 2.0;
-    let reach = s.half_width + BACKGROUND_MARGIN_PX;
+    let reach = s.half_width + margin_px;
     let extent = reach + half_length;
     let (x0, x1) = (
         (s.centre.x - extent).floor().max(0.0) as usize,
@@ -76,7 +84,8 @@ pub fn limb_pair(
     shape: Option<(f64, f64)>,
     width_start: f64,
 ) -> Result<LimbPair, StationReject> {
-    let reach = s.half_width + BACKGROUND_MARGIN_PX + STATION_SPACING_PX;
+    let margin = shape.map_or(FIRST_MARGIN_PX, |(sigma, _)| margin_px(sigma));
+    let reach = s.half_width + margin + STATION_SPACING_PX;
     if s.centre.x < reach
         || s.centre.y < reach
         || s.centre.x > photo.width as f64 - 1.0 - reach
@@ -84,7 +93,7 @@ pub fn limb_pair(
     {
         return Err(StationReject::NearImageBorder);
     }
-    let samples = samples_at(photo, s);
+    let samples = samples_at(photo, s, margin);
     // Without a shape, fit the blur and the light angle too, from three light angles (the
     // angle has local minima), keeping the best; with one, hold it and fit the limbs only.
     let starts: &[(f64, f64)] = match &shape {

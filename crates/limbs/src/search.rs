@@ -770,7 +770,10 @@ mod tests {
         // Something to compare: the bars score, and differently under different shifts.
         let highest = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let lowest = scores.iter().copied().fold(f64::INFINITY, f64::min);
-        assert!(highest > 100.0 && highest > 3.0 * lowest, "{lowest}..{highest}");
+        assert!(
+            highest > 100.0 && highest > 3.0 * lowest,
+            "{lowest}..{highest}"
+        );
         for i in 0..=2 * n {
             for k in 0..=2 * n {
                 let m = Move {
