@@ -204,6 +204,15 @@ pub fn evaluate(
                     let pixels: Vec<f32> = grey.as_raw().iter().map(|&v| v as f32).collect();
                     let measured = measure_photo(&pixels, camera, &prior, &row.q, range)
                         .map_err(|e| e.to_string())?;
+                    if std::env::var("LEGCAL_DEBUG").is_ok() {
+                        for (leg, side, why) in &measured.missing {
+                            eprintln!(
+                                "{}: leg {} side {side:?} missing: {why}",
+                                row.image,
+                                leg + 1
+                            );
+                        }
+                    }
                     if let Ok(dir) = std::env::var("LEGCAL_OVERLAYS") {
                         let name = row.image.replace('/', "_");
                         let overlay = legcal_limbs::overlay::draw(

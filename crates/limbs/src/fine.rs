@@ -36,12 +36,13 @@ pub struct LimbPair {
 }
 
 /// The pixels around a station: position across the bar (px from the station centre along its
-/// normal) and grey level, for a piece of bar one station long.
-fn samples_at(photo: &Photo, s: &Station, margin_px: f64) -> Samples {
+/// normal) and grey level, for a piece of bar one station long, out to `margins_px` beyond
+/// the first and the second limb.
+fn samples_at(photo: &Photo, s: &Station, margins_px: [f64; 2]) -> Samples {
     let along = Vector2::new(-s.normal.y, s.normal.x);
     let half_length = STATION_SPACING_PX / 2.0;
-    let reach = s.half_width + margin_px;
-    let extent = reach + half_length;
+    let reach = [s.half_width + margins_px[0], s.half_width + margins_px[1]];
+    let extent = reach[0].max(reach[1]) + half_length;
     let (x0, x1) = (
         (s.centre.x - extent).floor().max(0.0) as usize,
         ((s.centre.x + extent).ceil() as usize).min(photo.width - 1),
@@ -56,7 +57,7 @@ fn samples_at(photo: &Photo, s: &Station, margin_px: f64) -> Samples {
             let d = Vector2::new(x as f64, y as f64) - s.centre;
             let a = d.dot(&along);
             let across = d.dot(&s.normal);
-            if a.abs() <= half_length && across.abs() <= reach {
+            if a.abs() <= half_length && -reach[0] <= across && across <= reach[1] {
                 samples.x.push(across);
                 samples.value.push(photo.pixels[y * photo.width + x] as f64);
             }
@@ -65,10 +66,37 @@ fn samples_at(photo: &Photo, s: &Station, margin_px: f64) -> Samples {
     samples
 }
 
+/// How one station is fitted.
+#[derive(Clone, Copy, Debug)]
+pub struct StationFit {
+    /// `(σ, θ)` held, or `None` to fit them.
+    pub shape: Option<(f64, f64)>,
+    /// The start of the half-width, as a multiple of the searched one.
+    pub width_start: f64,
+    /// Floor beside the bar before another bar begins, beyond the first and the second limb,
+    /// px (the other bar of a parallelogram often runs a few px away).
+    pub room_px: [f64; 2],
+    /// The blur taken while it is not held, px: how much floor beside another bar suffices.
+    pub blur_px: f64,
+}
+
+impl Default for StationFit {
+    fn default() -> StationFit {
+        StationFit {
+            shape: None,
+            width_start: 1.0,
+            room_px: [f64::INFINITY; 2],
+            blur_px: 1.0,
+        }
+    }
+}
+
 /// Why a station gives no limb points.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StationReject {
     NearImageBorder,
+    /// Another bar too close beside it.
+    Crowded,
     NoFit,
     WrongWidth,
     Moved,
@@ -78,13 +106,21 @@ pub enum StationReject {
 
 /// Fits one station: limbs, blur and light angle; or the limbs only, with `(σ, θ)` held. The
 /// fit starts from the searched centre and `width_start` times the searched half-width.
-pub fn limb_pair(
-    photo: &Photo,
-    s: &Station,
-    shape: Option<(f64, f64)>,
-    width_start: f64,
-) -> Result<LimbPair, StationReject> {
+pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPair, StationReject> {
+    let StationFit {
+        shape,
+        width_start,
+        room_px,
+        blur_px,
+    } = *how;
+    // Towards another bar, half the floor between them: the other bar's blurred edge must
+    // have faded (2.5 σ and the pixel) where the pixels end.
     let margin = shape.map_or(FIRST_MARGIN_PX, |(sigma, _)| margin_px(sigma));
+    let shortest = 2.5 * shape.map_or(blur_px, |(sigma, _)| sigma) + 0.5;
+    let margins = room_px.map(|room| margin.min(room / 2.0));
+    if margins.iter().any(|m| *m < shortest.min(margin)) {
+        return Err(StationReject::Crowded);
+    }
     let reach = s.half_width + margin + STATION_SPACING_PX;
     if s.centre.x < reach
         || s.centre.y < reach
@@ -93,7 +129,7 @@ pub fn limb_pair(
     {
         return Err(StationReject::NearImageBorder);
     }
-    let samples = samples_at(photo, s, margin);
+    let samples = samples_at(photo, s, margins);
     // Without a shape, fit the blur and the light angle too, from three light angles (the
     // angle has local minima), keeping the best; with one, hold it and fit the limbs only.
     let starts: &[(f64, f64)] = match &shape {

@@ -17,7 +17,7 @@ use legcal_lens::Camera;
 use legcal_model::{Joints, Side};
 use nalgebra::{Matrix6, Vector2, Vector3};
 
-use crate::fine::{fit_limb_line, limb_pair, LimbLine, Photo};
+use crate::fine::{fit_limb_line, limb_pair, LimbLine, Photo, StationFit};
 pub use crate::predict::{BarPrediction, Prior, Station};
 pub use crate::search::SearchRange;
 
@@ -97,17 +97,23 @@ pub struct PhotoMeasurement {
     pub missing: Vec<(usize, Side, String)>,
 }
 
-/// Distance from `p` to the polyline of a bar's station centres.
-fn distance_to_bar(p: &Vector2<f64>, stations: &[Station]) -> f64 {
+/// The point of the polyline of a bar's station centres nearest to `p`.
+fn nearest_on_bar(p: &Vector2<f64>, stations: &[Station]) -> Vector2<f64> {
     stations
         .windows(2)
         .map(|w| {
             let (a, b) = (w[0].centre, w[1].centre);
             let d = b - a;
             let t = ((p - a).dot(&d) / d.norm_squared().max(1e-12)).clamp(0.0, 1.0);
-            (a + d * t - p).norm()
+            a + d * t
         })
-        .fold(f64::INFINITY, f64::min)
+        .min_by(|a, b| (a - p).norm_squared().total_cmp(&(b - p).norm_squared()))
+        .unwrap_or(Vector2::repeat(f64::INFINITY))
+}
+
+/// Distance from `p` to the polyline of a bar's station centres.
+fn distance_to_bar(p: &Vector2<f64>, stations: &[Station]) -> f64 {
+    (nearest_on_bar(p, stations) - p).norm()
 }
 
 /// The median of `values` (the upper one of an even count); 0 for none.
@@ -166,6 +172,42 @@ fn robust_line(points: &[(f64, f64)]) -> impl Fn(f64) -> f64 {
     move |x| a + b * x
 }
 
+/// The stations of bar `b` clear of the other legs' bars (crossings are left out), each with
+/// the floor beside it towards the other bar of its parallelogram (`room_px` of
+/// [`StationFit`]: the two often run a few px apart over the whole bar).
+fn clear_stations<'a>(
+    b: usize,
+    predicted: &[BarPrediction],
+    located: &'a [Vec<Station>],
+) -> Vec<(usize, &'a Station, [f64; 2])> {
+    let partner = (0..predicted.len())
+        .find(|&o| o != b && predicted[o].leg == predicted[b].leg && !located[o].is_empty());
+    located[b]
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| {
+            located.iter().enumerate().all(|(o, other)| {
+                o == b
+                    || Some(o) == partner
+                    || other.is_empty()
+                    || distance_to_bar(&s.centre, other)
+                        > s.half_width + other[other.len() / 2].half_width + 8.0
+            })
+        })
+        .map(|(k, s)| {
+            let mut room = [f64::INFINITY; 2];
+            if let Some(o) = partner {
+                let other = &located[o];
+                let nearest = nearest_on_bar(&s.centre, other);
+                let side = usize::from((nearest - s.centre).dot(&s.normal) > 0.0);
+                room[side] =
+                    (nearest - s.centre).norm() - s.half_width - other[other.len() / 2].half_width;
+            }
+            (k, s, room)
+        })
+        .collect()
+}
+
 /// Measures one photo (grey levels, row-major) with the calibrated camera.
 pub fn measure_photo(
     pixels: &[f32],
@@ -197,6 +239,45 @@ pub fn measure_photo(
         located: located.clone(),
         ..PhotoMeasurement::default()
     };
+    // Each bar's stations clear of the other legs, with the floor beside them towards the
+    // other bar of its parallelogram; the first profile pass, blur and light angle free, at
+    // every 5th station of the bar (by its place on the bar, so that one station more or less
+    // in the clear changes no other).
+    let clears: Vec<_> = (0..located.len())
+        .map(|b| clear_stations(b, &predicted, &located))
+        .collect();
+    let first_pass = |clear: &[(usize, &Station, [f64; 2])], blur_px: f64| {
+        clear
+            .iter()
+            .filter(|(k, _, _)| k % 5 == 0)
+            .filter_map(|(k, s, room)| {
+                let how = StationFit {
+                    room_px: *room,
+                    blur_px,
+                    ..StationFit::default()
+                };
+                limb_pair(&photo, s, &how).ok().map(|p| {
+                    let ratio = (p.points[1] - p.points[0]).norm() / (2.0 * s.half_width);
+                    (*k, p.sigma, p.theta, ratio)
+                })
+            })
+            .collect::<Vec<_>>()
+    };
+    let mut firsts: Vec<_> = clears.iter().map(|c| first_pass(c, 1.0)).collect();
+    // A bar whose every station is close beside the other (the parallelogram seen nearly
+    // edge-on) gets a second chance with the photo's blur, the median of the other bars',
+    // where 1 px was taken.
+    let blurs: Vec<f64> = firsts.iter().flatten().map(|f| f.1).collect();
+    if blurs.len() >= 3 {
+        let blur = median(blurs);
+        if blur < 1.0 {
+            for (first, clear) in firsts.iter_mut().zip(&clears) {
+                if first.len() < 3 {
+                    *first = first_pass(clear, blur);
+                }
+            }
+        }
+    }
     // Limb lines of each bar.
     let mut lines: Vec<Option<[LimbLine; 2]>> = Vec::with_capacity(predicted.len());
     for (b, stations) in located.iter().enumerate() {
@@ -209,33 +290,7 @@ pub fn measure_photo(
             lines.push(None);
             continue;
         }
-        // Stations where another bar comes close are left out (crossings, the other bar of
-        // the parallelogram near the joints).
-        let clear: Vec<(usize, &Station)> = stations
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| {
-                located.iter().enumerate().all(|(o, other)| {
-                    o == b
-                        || other.is_empty()
-                        || distance_to_bar(&s.centre, other)
-                            > s.half_width + other[other.len() / 2].half_width + 8.0
-                })
-            })
-            .collect();
-        // First pass with the blur and light angle free, at every 5th station of the bar (by
-        // its place on the bar, so that one station more or less in the clear changes no
-        // other), then all stations with the bar's medians.
-        let first: Vec<(usize, f64, f64, f64)> = clear
-            .iter()
-            .filter(|(k, _)| k % 5 == 0)
-            .filter_map(|(k, s)| {
-                limb_pair(&photo, s, None, 1.0).ok().map(|p| {
-                    let ratio = (p.points[1] - p.points[0]).norm() / (2.0 * s.half_width);
-                    (*k, p.sigma, p.theta, ratio)
-                })
-            })
-            .collect();
+        let (clear, first) = (&clears[b], &firsts[b]);
         if first.len() < 3 {
             out.missing.push(reason(format!(
                 "no bar profile found ({} of {} stations clear of other bars)",
@@ -266,9 +321,14 @@ pub fn measure_photo(
         let ratio = median(first.iter().map(|f| f.3).collect());
         let pairs: Vec<_> = clear
             .iter()
-            .filter_map(|(k, s)| {
-                let shape = Some((sigma, theta_at(*k as f64)));
-                limb_pair(&photo, s, shape, ratio).ok()
+            .filter_map(|(k, s, room)| {
+                let how = StationFit {
+                    shape: Some((sigma, theta_at(*k as f64))),
+                    width_start: ratio,
+                    room_px: *room,
+                    ..StationFit::default()
+                };
+                limb_pair(&photo, s, &how).ok()
             })
             .collect();
         if pairs.len() < MIN_STATIONS {
