@@ -577,7 +577,7 @@ pub fn locate(
                             width,
                             ..Move::identity()
                         };
-                        let score = fine.moved_score(stations, &m, 2);
+                        let score = fine.moved_score(stations, &m, 4);
                         if score > bar_best.0 {
                             bar_best = (score, m);
                         }
@@ -596,7 +596,7 @@ pub fn locate(
     }
 
     // 3. Each bar on its own: ±1° at 0.25°, ±3 px at 0.75 px and the width ±15 % at 5 % on
-    //    every second station, then 0.1° and 0.25 px around the best on all.
+    //    every 4th station, then 0.1° and 0.25 px around the best on all.
     for stations in placed.iter_mut() {
         if stations.is_empty() {
             continue;
@@ -619,7 +619,7 @@ pub fn locate(
             for o in -4..=4 {
                 for w in -3..=3 {
                     let p = (r as f64 * 0.25, o as f64 * 0.75, 1.0 + w as f64 * 0.05);
-                    let score = fine.moved_score(stations, &bar(p.0, p.1, p.2), 2);
+                    let score = fine.moved_score(stations, &bar(p.0, p.1, p.2), 4);
                     if score > best.0 {
                         best = (score, p);
                     }
