@@ -293,7 +293,7 @@ pub fn measure_photo(
         let (clear, first) = (&clears[b], &firsts[b]);
         if first.len() < 3 {
             out.missing.push(reason(format!(
-                "no bar profile found ({} of {} stations clear of other bars)",
+                "no bar profile found ({} of {} stations clear of other legs)",
                 clear.len(),
                 stations.len()
             )));
