@@ -104,8 +104,9 @@ pub enum StationReject {
     PoorFit,
 }
 
-/// Fits one station: limbs, blur and light angle; or the limbs only, with `(σ, θ)` held. The
-/// fit starts from the searched centre and `width_start` times the searched half-width.
+/// Fits one station as `how` says: limbs, blur and light angle, or the limbs only with
+/// `(σ, θ)` held; from the searched centre and `how.width_start` times the searched
+/// half-width; on the pixels out to the margin beyond each limb, or half the room beside it.
 pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPair, StationReject> {
     let StationFit {
         shape,
