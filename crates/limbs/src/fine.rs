@@ -11,11 +11,11 @@ use crate::profile::{fit, Samples};
 /// blur not yet known).
 const FIRST_MARGIN_PX: f64 = 6.0;
 
-/// The margin once the bar's blur `sigma` is known: the blurred edge's whole tail and a
-/// pixel, no more (the background is taken constant on each side; on a textured floor, every
-/// pixel farther out adds texture to the limbs).
+/// The margin beyond the expected limbs once the bar's blur `sigma` is known: the blurred
+/// edge's whole tail and half a pixel, no more (the background is taken constant on each
+/// side; on a textured floor, every pixel farther out adds texture to the limbs).
 fn margin_px(sigma: f64) -> f64 {
-    (3.0 * sigma + 1.0).clamp(3.0, 6.0)
+    (3.0 * sigma + 0.5).clamp(1.5, 6.0)
 }
 
 /// A grey photo as `f64` rows.
@@ -37,11 +37,11 @@ pub struct LimbPair {
 
 /// The pixels around a station: position across the bar (px from the station centre along its
 /// normal) and grey level, for a piece of bar one station long, out to `margins_px` beyond
-/// the first and the second limb.
-fn samples_at(photo: &Photo, s: &Station, margins_px: [f64; 2]) -> Samples {
+/// the first and the second limb, expected `limb_px` from the centre.
+fn samples_at(photo: &Photo, s: &Station, limb_px: f64, margins_px: [f64; 2]) -> Samples {
     let along = Vector2::new(-s.normal.y, s.normal.x);
     let half_length = STATION_SPACING_PX / 2.0;
-    let reach = [s.half_width + margins_px[0], s.half_width + margins_px[1]];
+    let reach = [limb_px + margins_px[0], limb_px + margins_px[1]];
     let extent = reach[0].max(reach[1]) + half_length;
     let (x0, x1) = (
         (s.centre.x - extent).floor().max(0.0) as usize,
@@ -73,8 +73,8 @@ pub struct StationFit {
     pub shape: Option<(f64, f64)>,
     /// The start of the half-width, as a multiple of the searched one.
     pub width_start: f64,
-    /// Floor beside the bar before another bar begins, beyond the first and the second limb,
-    /// px (the other bar of a parallelogram often runs a few px away).
+    /// Floor beside the bar before another bar begins, beyond the first and the second limb
+    /// as searched, px (the other bar of a parallelogram often runs a few px away).
     pub room_px: [f64; 2],
     /// The blur taken while it is not held, px: how much floor beside another bar suffices.
     pub blur_px: f64,
@@ -114,15 +114,24 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
         room_px,
         blur_px,
     } = *how;
-    // Towards another bar, half the floor between them: the other bar's blurred edge must
-    // have faded (2.5 σ and the pixel) where the pixels end.
-    let margin = shape.map_or(FIRST_MARGIN_PX, |(sigma, _)| margin_px(sigma));
-    let shortest = 2.5 * shape.map_or(blur_px, |(sigma, _)| sigma) + 0.5;
-    let margins = room_px.map(|room| margin.min(room / 2.0));
+    // The limbs expected at `width_start` times the searched half-width (the search's limbs
+    // sit inside a shaded bar's); the floor beside them towards another bar the room less the
+    // same correction on both bars. Towards it, half that floor: the other bar's blurred edge
+    // must have faded where the pixels end.
+    let limb = s.half_width * width_start;
+    // At least 2.5 σ + 0.5 px of that half in the first pass (the blur not known: `blur_px`
+    // taken; counted from the searched limbs, inside the true ones), 2 σ from the expected
+    // limbs once the blur is known.
+    let (margin, shortest) = match shape {
+        Some((sigma, _)) => (margin_px(sigma), 2.0 * sigma),
+        None => (FIRST_MARGIN_PX, 2.5 * blur_px + 0.5),
+    };
+    let floor = room_px.map(|room| room - 2.0 * (limb - s.half_width));
+    let margins = floor.map(|f| margin.min(f / 2.0));
     if margins.iter().any(|m| *m < shortest.min(margin)) {
         return Err(StationReject::Crowded);
     }
-    let reach = s.half_width + margin + STATION_SPACING_PX;
+    let reach = limb + margin + STATION_SPACING_PX;
     if s.centre.x < reach
         || s.centre.y < reach
         || s.centre.x > photo.width as f64 - 1.0 - reach
@@ -130,7 +139,7 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
     {
         return Err(StationReject::NearImageBorder);
     }
-    let samples = samples_at(photo, s, margins);
+    let samples = samples_at(photo, s, limb, margins);
     // Without a shape, fit the blur and the light angle too, from three light angles (the
     // angle has local minima), keeping the best; with one, hold it and fit the limbs only.
     let starts: &[(f64, f64)] = match &shape {
