@@ -92,9 +92,15 @@ impl Gradient {
 
     /// The two-limb score of one station.
     fn station_score(&self, s: &Station) -> f64 {
-        let n = s.normal;
-        self.at(s.centre - n * s.half_width).dot(&n) - self.at(s.centre + n * s.half_width).dot(&n)
+        limb_points(s).iter().map(|(p, v)| self.at(*p).dot(v)).sum()
     }
+}
+
+/// A station's two limb points and the normals their gradients are scored along (signed: the
+/// score is `∇I(c − w n)·n − ∇I(c + w n)·n`).
+fn limb_points(s: &Station) -> [(Vector2<f64>, Vector2<f64>); 2] {
+    let reach = s.normal * s.half_width;
+    [(s.centre - reach, s.normal), (s.centre + reach, -s.normal)]
 }
 
 /// The image smoothed by a Gaussian of `sigma` px at every `step`-th pixel in each direction,
@@ -341,14 +347,7 @@ impl Gradients {
 /// diagonals included) scores more.
 fn grid_maxima<const D: usize>(shape: [usize; D], scores: &[f64], count: usize) -> Vec<[usize; D]> {
     let index_of = |c: &[usize; D]| c.iter().zip(&shape).fold(0, |i, (c, n)| i * n + c);
-    let coordinates = |mut i: usize| {
-        let mut c = [0; D];
-        for d in (0..D).rev() {
-            c[d] = i % shape[d];
-            i /= shape[d];
-        }
-        c
-    };
+    let coordinates = |i| grid_point(shape, i);
     debug_assert_eq!(scores.len(), shape.iter().product::<usize>());
     let mut maxima: Vec<(f64, [usize; D])> = Vec::new();
     for (i, &score) in scores.iter().enumerate() {
@@ -386,15 +385,19 @@ fn grid_maxima<const D: usize>(shape: [usize; D], scores: &[f64], count: usize) 
 /// Every point of a grid of `shape` scored, in `grid_maxima`'s order.
 fn grid_scores<const D: usize>(shape: [usize; D], score: impl Fn([usize; D]) -> f64) -> Vec<f64> {
     (0..shape.iter().product())
-        .map(|mut i| {
-            let mut c = [0; D];
-            for d in (0..D).rev() {
-                c[d] = i % shape[d];
-                i /= shape[d];
-            }
-            score(c)
-        })
+        .map(|i| score(grid_point(shape, i)))
         .collect()
+}
+
+/// The coordinates of the `i`-th point of a grid of `shape` (row-major, the last dimension
+/// fastest).
+fn grid_point<const D: usize>(shape: [usize; D], mut i: usize) -> [usize; D] {
+    let mut c = [0; D];
+    for d in (0..D).rev() {
+        c[d] = i % shape[d];
+        i /= shape[d];
+    }
+    c
 }
 
 /// Local maxima of the wide stages looked at again.
@@ -438,16 +441,14 @@ pub fn locate(
     let mut scores = Vec::with_capacity(shape.iter().product());
     for r in 0..shape[0] {
         let rotated = whole(r as f64 - n_rot as f64, Vector2::zeros());
+        let rotation = Rotation2::new(rotated.angle);
         let limbs: Vec<Vec<(Vector2<f64>, Vector2<f64>)>> = bars
             .iter()
             .map(|stations| {
-                moved(stations, &rotated)
+                stations
                     .iter()
                     .step_by(12)
-                    .flat_map(|s| {
-                        let reach = s.normal * s.half_width;
-                        [(s.centre - reach, s.normal), (s.centre + reach, -s.normal)]
-                    })
+                    .flat_map(|s| limb_points(&rotated.apply(s, &rotation)))
                     .collect()
             })
             .collect();
@@ -755,15 +756,7 @@ mod tests {
         let bars = [bar(58.0, 0.2), bar(113.0, -0.1)];
         let limbs: Vec<Vec<(Vector2<f64>, Vector2<f64>)>> = bars
             .iter()
-            .map(|stations| {
-                stations
-                    .iter()
-                    .flat_map(|s| {
-                        let reach = s.normal * s.half_width;
-                        [(s.centre - reach, s.normal), (s.centre + reach, -s.normal)]
-                    })
-                    .collect()
-            })
+            .map(|stations| stations.iter().flat_map(limb_points).collect())
             .collect();
         let n = 5;
         let scores = gradient.shifted_scores(&limbs, n, 6.0);
