@@ -148,16 +148,7 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
     };
     let f = starts
         .iter()
-        .filter_map(|(sigma, theta)| {
-            fit(
-                &samples,
-                0.0,
-                s.half_width * width_start,
-                *sigma,
-                *theta,
-                shape.is_none(),
-            )
-        })
+        .filter_map(|(sigma, theta)| fit(&samples, 0.0, limb, *sigma, *theta, shape.is_none()))
         .min_by(|a, b| a.rms.total_cmp(&b.rms))
         .ok_or(StationReject::NoFit)?;
     // The search places the limbs where the gradient peaks, inside the silhouette of a

@@ -244,7 +244,13 @@ pub fn measure_photo(
     // every 5th station of the bar (by its place on the bar, so that one station more or less
     // in the clear changes no other).
     let clears: Vec<_> = (0..located.len())
-        .map(|b| clear_stations(b, &predicted, &located))
+        .map(|b| {
+            if located[b].len() < MIN_STATIONS {
+                Vec::new() // reported below without a profile
+            } else {
+                clear_stations(b, &predicted, &located)
+            }
+        })
         .collect();
     let first_pass = |clear: &[(usize, &Station, [f64; 2])], blur_px: f64| {
         clear
