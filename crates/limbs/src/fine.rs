@@ -5,7 +5,7 @@ use legcal_lens::Camera;
 use nalgebra::{Matrix3, Vector2, Vector3};
 
 use crate::predict::{Station, STATION_SPACING_PX};
-use crate::profile::{fit, Samples};
+use crate::profile::{fit, OtherBar, Samples};
 
 /// Pixels this far outside the bar on each side enter the profile of the first pass, px (the
 /// blur not yet known).
@@ -18,11 +18,13 @@ fn margin_px(sigma: f64) -> f64 {
     (3.0 * sigma + 0.5).clamp(1.5, 6.0)
 }
 
-/// A grey photo as `f64` rows.
+/// A grey photo as `f32` rows, and the camera's focal length (px) for the angle between the
+/// viewing rays of two bars side by side.
 pub struct Photo<'a> {
     pub pixels: &'a [f32],
     pub width: usize,
     pub height: usize,
+    pub focal_px: f64,
 }
 
 /// The two limb points of one station, in pixels, and their standard deviations.
@@ -33,6 +35,8 @@ pub struct LimbPair {
     pub sigma: f64,
     pub theta: f64,
     pub rms: f64,
+    /// Fitted together with the partner beside it.
+    pub with_partner: bool,
 }
 
 /// The pixels around a station: position across the bar (px from the station centre along its
@@ -73,9 +77,12 @@ pub struct StationFit {
     pub shape: Option<(f64, f64)>,
     /// The start of the half-width, as a multiple of the searched one.
     pub width_start: f64,
-    /// Floor beside the bar before another bar begins, beyond the first and the second limb
-    /// as searched, px (the other bar of a parallelogram often runs a few px away).
-    pub room_px: [f64; 2],
+    /// The other bar of the parallelogram where it runs beside this one (often a few px
+    /// away, over the whole bar).
+    pub partner: Option<Partner>,
+    /// Whether a partner too close for half the floor between them is fitted beside the bar;
+    /// else such a station is crowded.
+    pub fit_partner: bool,
     /// The blur taken while it is not held, px: how much floor beside another bar suffices.
     pub blur_px: f64,
 }
@@ -85,11 +92,26 @@ impl Default for StationFit {
         StationFit {
             shape: None,
             width_start: 1.0,
-            room_px: [f64::INFINITY; 2],
+            partner: None,
+            fit_partner: true,
             blur_px: 1.0,
         }
     }
 }
+
+/// The other bar beside a station: on which side (0 beyond the first limb, 1 beyond the
+/// second), how far its near limb is from the station's centre along the normal, and its
+/// half-width, px.
+#[derive(Clone, Copy, Debug)]
+pub struct Partner {
+    pub side: usize,
+    pub limb_px: f64,
+    pub half_width_px: f64,
+}
+
+/// Narrowest floor between a bar and its partner with which the two are fitted together, px:
+/// below it the two limbs blur into one step.
+const MIN_FLOOR_PX: f64 = 0.5;
 
 /// Why a station gives no limb points.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -106,30 +128,44 @@ pub enum StationReject {
 
 /// Fits one station as `how` says: limbs, blur and light angle, or the limbs only with
 /// `(σ, θ)` held; from the searched centre and `how.width_start` times the searched
-/// half-width; on the pixels out to the margin beyond each limb, or half the room beside it.
+/// half-width; on the pixels out to the margin beyond each limb. Towards a partner, the pixels
+/// end at half the floor between the two while that half is wide enough for the blurred edge
+/// to fade; where it is not, they reach the margin into the partner, fitted beside the bar.
 pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPair, StationReject> {
     let StationFit {
         shape,
         width_start,
-        room_px,
+        partner,
+        fit_partner,
         blur_px,
     } = *how;
     // The limbs expected at `width_start` times the searched half-width (the search's limbs
-    // sit inside a shaded bar's); the floor beside them towards another bar the room less the
-    // same correction on both bars. Towards it, half that floor: the other bar's blurred edge
-    // must have faded where the pixels end.
+    // sit inside a shaded bar's).
     let limb = s.half_width * width_start;
-    // At least 2.5 σ + 0.5 px of that half in the first pass (the blur not known: `blur_px`
-    // taken; counted from the searched limbs, inside the true ones), 2 σ from the expected
-    // limbs once the blur is known.
+    // At least 2.5 σ + 0.5 px of the floor's half in the first pass (the blur not known:
+    // `blur_px` taken), 2 σ once the blur is known.
     let (margin, shortest) = match shape {
         Some((sigma, _)) => (margin_px(sigma), 2.0 * sigma),
         None => (FIRST_MARGIN_PX, 2.5 * blur_px + 0.5),
     };
-    let floor = room_px.map(|room| room - 2.0 * (limb - s.half_width));
-    let margins = floor.map(|f| margin.min(f / 2.0));
-    if margins.iter().any(|m| *m < shortest.min(margin)) {
-        return Err(StationReject::Crowded);
+    let mut margins = [margin; 2];
+    let mut other = None;
+    if let Some(p) = partner {
+        let floor = p.limb_px - limb;
+        if floor / 2.0 >= shortest.min(margin) {
+            margins[p.side] = margin.min(floor / 2.0);
+        } else if fit_partner && floor >= MIN_FLOOR_PX {
+            margins[p.side] = floor + margin.min(p.half_width_px);
+            let sign = if p.side == 0 { -1.0 } else { 1.0 };
+            let centre = sign * (p.limb_px + p.half_width_px);
+            other = Some(OtherBar {
+                centre,
+                half_width: p.half_width_px,
+                ray_turn: centre / photo.focal_px,
+            });
+        } else {
+            return Err(StationReject::Crowded);
+        }
     }
     let reach = limb + margin + STATION_SPACING_PX;
     if s.centre.x < reach
@@ -139,16 +175,22 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
     {
         return Err(StationReject::NearImageBorder);
     }
-    let samples = samples_at(photo, s, limb, margins);
+    let samples = Samples {
+        other,
+        ..samples_at(photo, s, limb, margins)
+    };
     // Without a shape, fit the blur and the light angle too, from three light angles (the
-    // angle has local minima), keeping the best; with one, hold it and fit the limbs only.
+    // angle has local minima), keeping the best; with one, hold it and fit the limbs only;
+    // but beside a partner, fit them from it: the bar's were found beside the partner as the
+    // search placed it, and they shift the limb between the two by up to 0.1 px (seed 31).
     let starts: &[(f64, f64)] = match &shape {
         Some(held) => std::slice::from_ref(held),
         None => &[(1.0, -0.5), (1.0, 0.0), (1.0, 0.5)],
     };
+    let fit_shape = shape.is_none() || samples.other.is_some();
     let f = starts
         .iter()
-        .filter_map(|(sigma, theta)| fit(&samples, 0.0, limb, *sigma, *theta, shape.is_none()))
+        .filter_map(|(sigma, theta)| fit(&samples, 0.0, limb, *sigma, *theta, fit_shape))
         .min_by(|a, b| a.rms.total_cmp(&b.rms))
         .ok_or(StationReject::NoFit)?;
     // The search places the limbs where the gradient peaks, inside the silhouette of a
@@ -177,6 +219,7 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
         sigma: f.sigma,
         theta: f.theta,
         rms: f.rms,
+        with_partner: samples.other.is_some(),
     })
 }
 

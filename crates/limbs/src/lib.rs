@@ -17,7 +17,8 @@ use legcal_lens::Camera;
 use legcal_model::{Joints, Side};
 use nalgebra::{Matrix6, Vector2, Vector3};
 
-use crate::fine::{fit_limb_line, limb_pair, LimbLine, Photo, StationFit};
+use crate::fine::{fit_limb_line, limb_pair, LimbLine, LimbPair, Partner, Photo, StationFit};
+use crate::predict::STATION_SPACING_PX;
 pub use crate::predict::{BarPrediction, Prior, Station};
 pub use crate::search::SearchRange;
 
@@ -172,14 +173,36 @@ fn robust_line(points: &[(f64, f64)]) -> impl Fn(f64) -> f64 {
     move |x| a + b * x
 }
 
+/// The other bar of a parallelogram beside a station, as the search placed it: on which side
+/// of the station, how far its centre line is from the station's centre, and its searched
+/// half-width, px.
+#[derive(Clone, Copy, Debug)]
+struct Beside {
+    side: usize,
+    distance_px: f64,
+    half_width_px: f64,
+}
+
+impl Beside {
+    /// The partner's near limb with its searched half-width taken `ratio` times.
+    fn partner(&self, ratio: f64) -> Partner {
+        let half_width_px = self.half_width_px * ratio;
+        Partner {
+            side: self.side,
+            limb_px: self.distance_px - half_width_px,
+            half_width_px,
+        }
+    }
+}
+
 /// The stations of bar `b` clear of the other legs' bars (crossings are left out), each with
-/// the floor beside it towards the other bar of its parallelogram (`room_px` of
-/// [`StationFit`]: the two often run a few px apart over the whole bar).
+/// the other bar of its parallelogram beside it (the two often run a few px apart over the
+/// whole bar).
 fn clear_stations<'a>(
     b: usize,
     predicted: &[BarPrediction],
     located: &'a [Vec<Station>],
-) -> Vec<(usize, &'a Station, [f64; 2])> {
+) -> Vec<(usize, &'a Station, Option<Beside>)> {
     let partner = (0..predicted.len())
         .find(|&o| o != b && predicted[o].leg == predicted[b].leg && !located[o].is_empty());
     located[b]
@@ -195,17 +218,95 @@ fn clear_stations<'a>(
             })
         })
         .map(|(k, s)| {
-            let mut room = [f64::INFINITY; 2];
-            if let Some(o) = partner {
+            let beside = partner.map(|o| {
                 let other = &located[o];
                 let nearest = nearest_on_bar(&s.centre, other);
-                let side = usize::from((nearest - s.centre).dot(&s.normal) > 0.0);
-                room[side] =
-                    (nearest - s.centre).norm() - s.half_width - other[other.len() / 2].half_width;
-            }
-            (k, s, room)
+                let closest = other
+                    .iter()
+                    .min_by(|a, b| {
+                        (a.centre - s.centre)
+                            .norm_squared()
+                            .total_cmp(&(b.centre - s.centre).norm_squared())
+                    })
+                    .unwrap_or(&other[0]);
+                Beside {
+                    side: usize::from((nearest - s.centre).dot(&s.normal) > 0.0),
+                    distance_px: (nearest - s.centre).norm(),
+                    half_width_px: closest.half_width,
+                }
+            });
+            (k, s, beside)
         })
         .collect()
+}
+
+/// Most rounds of fitting a bar with its partner placed by the partner's own fits, and the
+/// mean shift of its limb points below which another round is not needed, px.
+const PARTNER_ROUNDS: usize = 12;
+const PARTNER_SETTLED_PX: f64 = 0.005;
+
+/// The mean distance between the limb points of two fits of a bar's stations (those of the
+/// same station matched by their midpoints within a pixel); infinite with none in common.
+fn mean_limb_shift(before: &[LimbPair], after: &[LimbPair]) -> f64 {
+    let middle = |p: &LimbPair| (p.points[0] + p.points[1]) / 2.0;
+    let shifts: Vec<f64> = after
+        .iter()
+        .filter_map(|a| {
+            before
+                .iter()
+                .find(|b| (middle(a) - middle(b)).norm() < 1.0)
+                .map(|b| {
+                    ((a.points[0] - b.points[0]).norm() + (a.points[1] - b.points[1]).norm()) / 2.0
+                })
+        })
+        .collect();
+    if shifts.is_empty() {
+        return f64::INFINITY;
+    }
+    shifts.iter().sum::<f64>() / shifts.len() as f64
+}
+
+/// The partner beside station `s` where the partner's fitted limb points put it: each limb a
+/// straight line through its four points nearest the station (within three stations), met
+/// by the station's normal. `None` where the partner has no fits near or lies across the
+/// station.
+fn partner_from_fits(s: &Station, fits: &[LimbPair]) -> Option<Partner> {
+    let cross = |a: Vector2<f64>, b: Vector2<f64>| a.x * b.y - a.y * b.x;
+    let offsets: Vec<f64> = (0..2)
+        .map(|k| {
+            // Distance along the bar from the station.
+            let along_bar = |p: &Vector2<f64>| cross(s.normal, p - s.centre).abs();
+            let mut near: Vec<Vector2<f64>> = fits.iter().map(|p| p.points[k]).collect();
+            near.sort_by(|a, b| along_bar(a).total_cmp(&along_bar(b)));
+            near.truncate(4);
+            if near.len() < 2 || along_bar(&near[0]) > 3.0 * STATION_SPACING_PX {
+                return None;
+            }
+            let mean = near.iter().sum::<Vector2<f64>>() / near.len() as f64;
+            let scatter = near
+                .iter()
+                .map(|p| (p - mean) * (p - mean).transpose())
+                .sum::<nalgebra::Matrix2<f64>>();
+            let eigen = scatter.symmetric_eigen();
+            let along = eigen
+                .eigenvectors
+                .column(eigen.eigenvalues.imax())
+                .into_owned();
+            // s.centre + t n on the line mean + u along.
+            let denominator = cross(s.normal, along);
+            (denominator.abs() > 0.2).then(|| cross(mean - s.centre, along) / denominator)
+        })
+        .collect::<Option<Vec<f64>>>()?;
+    let (near, far) = if offsets[0].abs() < offsets[1].abs() {
+        (offsets[0], offsets[1])
+    } else {
+        (offsets[1], offsets[0])
+    };
+    (near * far > 0.0).then(|| Partner {
+        side: usize::from(near > 0.0),
+        limb_px: near.abs(),
+        half_width_px: (far - near).abs() / 2.0,
+    })
 }
 
 /// Measures one photo (grey levels, row-major) with the calibrated camera.
@@ -232,6 +333,7 @@ pub fn measure_photo(
         pixels,
         width: w,
         height: h,
+        focal_px: (camera.fx * camera.fy).sqrt(),
     };
     let r = prior.legs.bar_radius;
     let mut out = PhotoMeasurement {
@@ -252,58 +354,69 @@ pub fn measure_photo(
             }
         })
         .collect();
-    let first_pass = |clear: &[(usize, &Station, [f64; 2])], blur_px: f64| {
-        clear
-            .iter()
-            .filter(|(k, _, _)| k % 5 == 0)
-            .filter_map(|(k, s, room)| {
-                let how = StationFit {
-                    room_px: *room,
-                    blur_px,
-                    ..StationFit::default()
-                };
-                limb_pair(&photo, s, &how).ok().map(|p| {
-                    let ratio = (p.points[1] - p.points[0]).norm() / (2.0 * s.half_width);
-                    (*k, p.sigma, p.theta, ratio)
+    // `partner_ratio`: fit a partner too close for half the floor beside the bar, its
+    // searched width taken that many times (else such a station is crowded).
+    let first_pass =
+        |clear: &[(usize, &Station, Option<Beside>)], blur_px: f64, partner_ratio: Option<f64>| {
+            clear
+                .iter()
+                .filter(|(k, _, _)| k % 5 == 0)
+                .filter_map(|(k, s, beside)| {
+                    let how = StationFit {
+                        partner: beside.map(|b| b.partner(partner_ratio.unwrap_or(1.0))),
+                        fit_partner: partner_ratio.is_some(),
+                        blur_px,
+                        ..StationFit::default()
+                    };
+                    limb_pair(&photo, s, &how).ok().map(|p| {
+                        let ratio = (p.points[1] - p.points[0]).norm() / (2.0 * s.half_width);
+                        (*k, p.sigma, p.theta, ratio)
+                    })
                 })
-            })
-            .collect::<Vec<_>>()
-    };
-    let mut firsts: Vec<_> = clears.iter().map(|c| first_pass(c, 1.0)).collect();
+                .collect::<Vec<_>>()
+        };
+    let partner_of =
+        |b: usize| (0..predicted.len()).find(|&o| o != b && predicted[o].leg == predicted[b].leg);
+    let mut firsts: Vec<_> = clears.iter().map(|c| first_pass(c, 1.0, None)).collect();
     // A bar whose every station is close beside the other (the parallelogram seen nearly
     // edge-on) gets a second chance with the photo's blur, the median of the other bars',
-    // where 1 px was taken.
+    // where 1 px was taken; and a third with the partner fitted beside it where the floor
+    // between them is narrower still, the partner's width scaled by the other bars' median
+    // ratio.
     let blurs: Vec<f64> = firsts.iter().flatten().map(|f| f.1).collect();
     if blurs.len() >= 3 {
-        let blur = median(blurs);
-        if blur < 1.0 {
-            for (first, clear) in firsts.iter_mut().zip(&clears) {
-                if first.len() < 3 {
-                    *first = first_pass(clear, blur);
-                }
+        let blur = median(blurs).min(1.0);
+        let ratio = median(firsts.iter().flatten().map(|f| f.3).collect());
+        for (first, clear) in firsts.iter_mut().zip(&clears) {
+            if first.len() < 3 && blur < 1.0 {
+                *first = first_pass(clear, blur, None);
+            }
+            if first.len() < 3 {
+                *first = first_pass(clear, blur, Some(ratio));
             }
         }
     }
-    // Limb lines of each bar.
-    let mut lines: Vec<Option<[LimbLine; 2]>> = Vec::with_capacity(predicted.len());
+    // Each bar's held fits: its blur and light angle from the first pass, then every clear
+    // station with those held.
+    let mut hows: Vec<Vec<(&Station, StationFit, Option<Beside>)>> =
+        vec![Vec::new(); located.len()];
+    let mut pairs: Vec<Vec<LimbPair>> = vec![Vec::new(); located.len()];
+    let mut failed: Vec<Option<String>> = vec![None; located.len()];
     for (b, stations) in located.iter().enumerate() {
-        let reason = |text: String| (predicted[b].leg, predicted[b].side, text);
         if stations.len() < MIN_STATIONS {
-            out.missing.push(reason(format!(
+            failed[b] = Some(format!(
                 "outside the photo or too short in it ({} stations predicted)",
                 stations.len()
-            )));
-            lines.push(None);
+            ));
             continue;
         }
         let (clear, first) = (&clears[b], &firsts[b]);
         if first.len() < 3 {
-            out.missing.push(reason(format!(
+            failed[b] = Some(format!(
                 "no bar profile found ({} of {} stations clear of other legs)",
                 clear.len(),
                 stations.len()
-            )));
-            lines.push(None);
+            ));
             continue;
         }
         // The bar's blur (one value) and light angle (it turns along the bar with the viewing
@@ -325,23 +438,75 @@ pub fn measure_photo(
         // The held fits start from the first pass's width (the search places the limbs where
         // the gradient peaks, inside a shaded bar's silhouette).
         let ratio = median(first.iter().map(|f| f.3).collect());
-        let pairs: Vec<_> = clear
+        // The partner's width as its own first pass found it, else as this bar's.
+        let partner_ratio = partner_of(b)
+            .map(|o| &firsts[o])
+            .filter(|f| f.len() >= 3)
+            .map_or(ratio, |f| median(f.iter().map(|f| f.3).collect()));
+        hows[b] = clear
             .iter()
-            .filter_map(|(k, s, room)| {
+            .map(|(k, s, beside)| {
                 let how = StationFit {
                     shape: Some((sigma, theta_at(*k as f64))),
                     width_start: ratio,
-                    room_px: *room,
+                    partner: beside.map(|b| b.partner(partner_ratio)),
                     ..StationFit::default()
                 };
-                limb_pair(&photo, s, &how).ok()
+                (*s, how, *beside)
             })
             .collect();
+        pairs[b] = hows[b]
+            .iter()
+            .filter_map(|(s, how, _)| limb_pair(&photo, s, how).ok())
+            .collect();
+    }
+    // Where a bar was fitted together with its partner, the partner was placed as the search
+    // found it (its limbs where the gradient peaks, its width scaled by its first pass's
+    // ratio): fit again with the partner's limbs where its own latest fits put them, until
+    // the limbs move less than `PARTNER_SETTLED_PX` on average (the floor between the two
+    // and its grey level trade against each other, so each round moves the limbs only part of
+    // the way).
+    for _ in 0..PARTNER_ROUNDS {
+        let mut moved: f64 = 0.0;
+        for b in 0..located.len() {
+            let Some(o) = partner_of(b) else { continue };
+            if !pairs[b].iter().any(|p| p.with_partner) || pairs[o].len() < 3 {
+                continue;
+            }
+            let refitted: Vec<LimbPair> = hows[b]
+                .iter()
+                .filter_map(|(s, how, beside)| {
+                    let how = StationFit {
+                        partner: beside
+                            .and_then(|_| partner_from_fits(s, &pairs[o]))
+                            .or(how.partner),
+                        ..*how
+                    };
+                    limb_pair(&photo, s, &how).ok()
+                })
+                .collect();
+            moved = moved.max(mean_limb_shift(&pairs[b], &refitted));
+            pairs[b] = refitted;
+        }
+        if moved < PARTNER_SETTLED_PX {
+            break;
+        }
+    }
+    // Limb lines of each bar.
+    let mut lines: Vec<Option<[LimbLine; 2]>> = Vec::with_capacity(predicted.len());
+    for b in 0..located.len() {
+        let reason = |text: String| (predicted[b].leg, predicted[b].side, text);
+        if let Some(text) = failed[b].take() {
+            out.missing.push(reason(text));
+            lines.push(None);
+            continue;
+        }
+        let pairs = &pairs[b];
         if pairs.len() < MIN_STATIONS {
             out.missing.push(reason(format!(
                 "only {} stations fitted (of {} clear)",
                 pairs.len(),
-                clear.len()
+                clears[b].len()
             )));
             lines.push(None);
             continue;

@@ -356,17 +356,54 @@ impl Shape {
     }
 }
 
+/// The basis at `x` with the other bar of the parallelogram, where it lies within the
+/// samples, added: its inside and Lambert terms to the bar's (the same surface under the same
+/// light), and its silhouette taken out of the background on its side (which is then the floor
+/// between the two). Its place and width are held: it moves with none of `(c, w)`, and its
+/// terms with `(σ, θ)` as the bar's do.
+fn basis_beside(bar: &Shape, other: Option<&Shape>, x: f64) -> ([f64; 4], [[f64; 4]; 4]) {
+    let (mut row, mut d) = bar.basis(x);
+    if let Some(other) = other {
+        let (o, od) = other.basis(x);
+        // The background on the other's side ends where the other's silhouette begins: beyond
+        // it, the other's own background on the far side has no pixels.
+        let (side, beyond) = if other.c > bar.c { (1, 0) } else { (0, 1) };
+        row[side] += o[beyond] - 1.0;
+        row[2] += o[2];
+        row[3] += o[3];
+        for k in 2..4 {
+            d[k][side] += od[k][beyond];
+            d[k][2] += od[k][2];
+            d[k][3] += od[k][3];
+        }
+    }
+    (row, d)
+}
+
 /// The basis at `x` for `(c, w, σ, θ)` (the tests' entry).
 #[cfg(test)]
 fn basis(x: f64, c: f64, w: f64, sigma: f64, theta: f64) -> ([f64; 4], [[f64; 4]; 4]) {
     Shape::new(&SVector::<f64, 4>::new(c, w, sigma, theta)).basis(x)
 }
 
-/// One profile's samples: signed position across the bar (px) and grey level.
+/// One profile's samples: signed position across the bar (px) and grey level; and the other
+/// bar of the parallelogram where it lies within them.
 #[derive(Clone, Debug, Default)]
 pub struct Samples {
     pub x: Vec<f64>,
     pub value: Vec<f64>,
+    pub other: Option<OtherBar>,
+}
+
+/// Another bar beside the fitted one, held: its centre (signed, px, on the samples' axis),
+/// half-width, and the angle its viewing ray turns from the bar's towards it (rad): the light
+/// meets it at `θ` plus that angle (at 13 px and f = 780 px, 0.017 rad: two grey levels at
+/// its limb).
+#[derive(Clone, Copy, Debug)]
+pub struct OtherBar {
+    pub centre: f64,
+    pub half_width: f64,
+    pub ray_turn: f64,
 }
 
 /// A fitted profile.
@@ -411,8 +448,16 @@ fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<Projection> {
     let mut normal = SMatrix::<f64, 4, 4>::zeros();
     let mut rhs = SVector::<f64, 4>::zeros();
     let shape = Shape::new(p);
+    let other = samples.other.map(|o| {
+        Shape::new(&SVector::<f64, 4>::new(
+            o.centre,
+            o.half_width,
+            p[2],
+            p[3] + o.ray_turn,
+        ))
+    });
     for (&x, &y) in samples.x.iter().zip(&samples.value) {
-        let (row, d) = shape.basis(x);
+        let (row, d) = basis_beside(&shape, other.as_ref(), x);
         let v = SVector::<f64, 4>::from(row);
         normal += v * v.transpose();
         rhs += v * y;
@@ -738,11 +783,28 @@ mod derivative_tests {
         }
     }
 
+    /// Alone, and beside another bar (its terms move with σ and θ).
     #[test]
     fn the_projection_jacobian_is_the_residuals_slope() {
+        for other in [
+            None,
+            Some(OtherBar {
+                centre: -10.5,
+                half_width: 4.2,
+                ray_turn: -0.013,
+            }),
+        ] {
+            jacobian_matches_slope(other);
+        }
+    }
+
+    fn jacobian_matches_slope(other: Option<OtherBar>) {
         let xs: Vec<f64> = (0..60).map(|i| -9.0 + i as f64 * 0.3).collect();
         let truth = SVector::<f64, 4>::new(0.2, 4.0, 0.9, 0.3);
-        let mut samples = Samples::default();
+        let mut samples = Samples {
+            other,
+            ..Samples::default()
+        };
         for (i, &x) in xs.iter().enumerate() {
             let (row, _) = basis(x, truth[0], truth[1], truth[2], truth[3]);
             // Backgrounds 40 and 60, ambient 50, Lambert 150, and a deterministic ripple so
