@@ -195,6 +195,11 @@ impl Beside {
     }
 }
 
+/// The other bar of bar `b`'s parallelogram.
+fn partner_of(predicted: &[BarPrediction], b: usize) -> Option<usize> {
+    (0..predicted.len()).find(|&o| o != b && predicted[o].leg == predicted[b].leg)
+}
+
 /// The stations of bar `b` clear of the other legs' bars (crossings are left out), each with
 /// the other bar of its parallelogram beside it (the two often run a few px apart over the
 /// whole bar).
@@ -203,8 +208,7 @@ fn clear_stations<'a>(
     predicted: &[BarPrediction],
     located: &'a [Vec<Station>],
 ) -> Vec<(usize, &'a Station, Option<Beside>)> {
-    let partner = (0..predicted.len())
-        .find(|&o| o != b && predicted[o].leg == predicted[b].leg && !located[o].is_empty());
+    let partner = partner_of(predicted, b).filter(|&o| !located[o].is_empty());
     located[b]
         .iter()
         .enumerate()
@@ -375,8 +379,6 @@ pub fn measure_photo(
                 })
                 .collect::<Vec<_>>()
         };
-    let partner_of =
-        |b: usize| (0..predicted.len()).find(|&o| o != b && predicted[o].leg == predicted[b].leg);
     let mut firsts: Vec<_> = clears.iter().map(|c| first_pass(c, 1.0, None)).collect();
     // A bar whose every station is close beside the other (the parallelogram seen nearly
     // edge-on) gets a second chance with the photo's blur, the median of the other bars',
@@ -439,7 +441,7 @@ pub fn measure_photo(
         // the gradient peaks, inside a shaded bar's silhouette).
         let ratio = median(first.iter().map(|f| f.3).collect());
         // The partner's width as its own first pass found it, else as this bar's.
-        let partner_ratio = partner_of(b)
+        let partner_ratio = partner_of(&predicted, b)
             .map(|o| &firsts[o])
             .filter(|f| f.len() >= 3)
             .map_or(ratio, |f| median(f.iter().map(|f| f.3).collect()));
@@ -469,7 +471,9 @@ pub fn measure_photo(
     for _ in 0..PARTNER_ROUNDS {
         let mut moved: f64 = 0.0;
         for b in 0..located.len() {
-            let Some(o) = partner_of(b) else { continue };
+            let Some(o) = partner_of(&predicted, b) else {
+                continue;
+            };
             if !pairs[b].iter().any(|p| p.with_partner) || pairs[o].len() < 3 {
                 continue;
             }
