@@ -78,7 +78,7 @@ fn bad_photos_are_named_and_the_rest_measured() {
     assert!(text(&again.stderr).contains("--force"));
 }
 
-/// The limb-stage issue's criteria, on the sample with the true intrinsics (this stage alone).
+/// The limb-stage issue's criteria, with the true intrinsics (this stage alone).
 const FOUND_FRACTION_MIN: f64 = 0.98;
 const LATERAL_RMS_MAX_M: f64 = 0.05e-3;
 const DIRECTION_RMS_MAX_DEG: f64 = 0.02;
@@ -87,11 +87,47 @@ const WITHIN_3_SIGMA_MIN: f64 = 0.95;
 
 #[test]
 fn the_sample_axes_are_found_and_their_covariance_is_honest() {
-    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/../../calib-data/sample");
+    legs_meet_the_criteria(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../calib-data/sample"
+    )));
+}
+
+/// A harder render: the camera prior 50 mm and 5° off, clutter and occluders on the floor,
+/// and four legs seen nearly edge-on, their two bars 1.6–2.3 px apart over their whole length
+/// (legs/0004, 0011, 0016: found only when each bar is fitted beside the other; 309 of 318
+/// before).
+#[test]
+fn bars_close_beside_each_other_are_found_with_the_prior_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let set = dir.path().join("set");
+    let made = legcal(&[
+        "simulate",
+        "--out",
+        set.to_str().unwrap(),
+        "--seed",
+        "31",
+        "--camera-prior-error-mm",
+        "50",
+        "--camera-prior-error-deg",
+        "5",
+        "--clutter",
+        "6",
+        "--occluders",
+        "3",
+        "--board-photos",
+        "5",
+    ]);
+    assert!(made.status.success(), "{}", text(&made.stderr));
+    legs_meet_the_criteria(&set);
+}
+
+/// `legcal legs` on a rendered set with its true intrinsics, evaluated against the renderer's
+/// truth: found, associations, lateral and direction errors, and the covariance's honesty.
+fn legs_meet_the_criteria(set: &std::path::Path) {
     let dir = tempfile::tempdir().unwrap();
     let truth: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(format!("{sample}/truth.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(set.join("truth.json")).unwrap()).unwrap();
     let mut camera = truth["camera"].clone();
     camera["rms_px"] = 0.0.into();
     camera["std"] =
@@ -101,7 +137,7 @@ fn the_sample_axes_are_found_and_their_covariance_is_honest() {
     let axes = dir.path().join("axes.json");
     let run = legcal(&[
         "legs",
-        sample,
+        set.to_str().unwrap(),
         "--camera",
         camera_path.to_str().unwrap(),
         "--out",
@@ -110,19 +146,13 @@ fn the_sample_axes_are_found_and_their_covariance_is_honest() {
     let stderr = text(&run.stderr);
     assert!(run.status.success(), "{stderr}");
     assert!(stderr.contains("covariances scaled by"), "{stderr}");
-    let rows =
-        legcal_dataset::legs_csv::load(&std::path::Path::new(sample).join("legs.csv")).unwrap();
+    let rows = legcal_dataset::legs_csv::load(&set.join("legs.csv")).unwrap();
     let (photos, _) = legcal_dataset::AxesFile::load(&axes)
         .unwrap()
         .check(&axes, Some(&rows))
         .unwrap();
-    let true_camera = legcal_tests::truth_camera(std::path::Path::new(sample)).unwrap();
-    let report = legcal_tests::limbs_eval::evaluate_axes(
-        std::path::Path::new(sample),
-        &true_camera,
-        &photos,
-    )
-    .unwrap();
+    let true_camera = legcal_tests::truth_camera(set).unwrap();
+    let report = legcal_tests::limbs_eval::evaluate_axes(set, &true_camera, &photos).unwrap();
     eprintln!("{}", report.summary());
     assert!(
         report.found_fraction() >= FOUND_FRACTION_MIN,
