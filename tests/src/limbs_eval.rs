@@ -16,9 +16,13 @@ use rayon::prelude::*;
 #[derive(Clone, Debug, Default)]
 pub struct LimbReport {
     pub photos: usize,
-    /// Bars whose limbs are visible over ≥ 30 % of their length in the truth.
+    /// Bars visible over ≥ 30 % of their length in the truth (the mean over their two limbs).
     pub visible: usize,
     pub found_visible: usize,
+    /// Of those, the bars with each limb visible over ≥ 30 % of the length (one of a
+    /// parallelogram's bars hidden behind the other shows one limb only).
+    pub both_limbs_visible: usize,
+    pub found_both_limbs_visible: usize,
     /// Found bars whose measured axis is nearer another bar's true axis than its own.
     pub wrong_associations: usize,
     /// Signed offsets (px) of the fitted limb lines from the analytic ones at the visible
@@ -50,6 +54,7 @@ impl LimbReport {
         let within3 = self.mahalanobis2.iter().filter(|m| **m <= 13.28).count();
         format!(
             "{} photos; found {} of {} visible bars ({:.1} %), {} wrong associations\n\
+             with both limbs visible: found {} of {} ({:.1} %)\n\
              limb offsets: mean {:+.4} px, RMS {:.4} px over {} points\n\
              axes: lateral RMS {:.4} mm, direction in image RMS {:.4}°, depth RMS {:.3} mm (mean {:+.3}), tilt RMS {:.4}°\n\
              covariance: {:.1} % of axes within the 99.7 % (3σ) region (χ², 4 dof); mean χ² {:.2} (4 if honest)\n\
@@ -60,6 +65,9 @@ impl LimbReport {
             self.visible,
             100.0 * self.found_visible as f64 / self.visible.max(1) as f64,
             self.wrong_associations,
+            self.found_both_limbs_visible,
+            self.both_limbs_visible,
+            100.0 * self.found_both_limbs_visible as f64 / self.both_limbs_visible.max(1) as f64,
             mean(&self.limb_offsets_px),
             rms(&self.limb_offsets_px),
             self.limb_offsets_px.len(),
@@ -291,6 +299,14 @@ fn compare(
             let found = bars
                 .iter()
                 .find(|b| b.leg + 1 == bar_truth.leg && b.side == side);
+            let both = bar_truth
+                .limbs
+                .iter()
+                .all(|l| l.visible.iter().map(|[a, b]| b - a).sum::<f64>() >= 0.3);
+            if visible && both {
+                report.both_limbs_visible += 1;
+                report.found_both_limbs_visible += usize::from(found.is_some());
+            }
             if visible {
                 report.visible += 1;
                 if found.is_some() {
