@@ -23,6 +23,11 @@ pub struct LimbReport {
     /// parallelogram's bars hidden behind the other shows one limb only).
     pub both_limbs_visible: usize,
     pub found_both_limbs_visible: usize,
+    /// The visible bars not found: photo, 1-based leg, side.
+    pub missed: Vec<(String, usize, Side)>,
+    /// Why the limb stage reported each bar it did not find (`evaluate` only): photo, 1-based
+    /// leg, side, reason.
+    pub reasons: Vec<(String, usize, Side, String)>,
     /// Found bars whose measured axis is nearer another bar's true axis than its own.
     pub wrong_associations: usize,
     /// Signed offsets (px) of the fitted limb lines from the analytic ones at the visible
@@ -240,12 +245,17 @@ pub fn evaluate(
         .collect();
     let elapsed = started.elapsed().as_secs_f64();
     let mut measured = Vec::with_capacity(results.len());
+    let mut reasons = Vec::new();
     for (image, result) in results {
         let result = result.map_err(|e| format!("{image}: {e}"))?;
         let bars = result.bars.iter().map(|b| b.observation()).collect();
+        for (leg, side, why) in &result.missing {
+            reasons.push((image.clone(), leg + 1, *side, why.clone()));
+        }
         measured.push((image, bars));
     }
     let mut report = compare(dataset, camera, &measured)?;
+    report.reasons = reasons;
     report.photos = rows.len();
     report.seconds_per_photo =
         elapsed * rayon::current_num_threads() as f64 / rows.len().max(1) as f64;
@@ -311,7 +321,10 @@ fn compare(
                 report.visible += 1;
                 if found.is_some() {
                     report.found_visible += 1;
-                } else if std::env::var("LEGCAL_DEBUG").is_ok() {
+                } else {
+                    report.missed.push((image.clone(), bar_truth.leg, side));
+                }
+                if found.is_none() && std::env::var("LEGCAL_DEBUG").is_ok() {
                     eprintln!(
                         "{image}: leg {} side {:+} not found, visible {:.2}",
                         bar_truth.leg, bar_truth.side, bar_truth.visible_fraction

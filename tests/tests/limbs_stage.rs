@@ -82,3 +82,37 @@ fn bars_are_found_and_named_with_the_camera_prior_50_mm_and_5_degrees_off() {
     );
     assert_eq!(report.wrong_associations, 0);
 }
+
+/// Seen edge-on, one bar of a leg behind the other over its whole length (the one behind shows
+/// one limb; the limb stage does not measure such a pair): every visible bar not found on
+/// seed 41 is such a bar, reported missing and why, not guessed.
+#[test]
+fn bars_one_behind_the_other_are_reported_missing_and_why() {
+    let mut preset = Preset::paper_like();
+    preset.scenario.lock_photos = 2;
+    preset.scenario.free_photos = 2;
+    preset.board_photos = 5;
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("set");
+    simulate(&preset, 41, &out, false, &|_, _| {}).unwrap();
+    let report = evaluate(&out, &preset.camera, &SearchRange::default()).unwrap();
+    eprintln!("{}", report.summary());
+    assert_eq!(report.wrong_associations, 0);
+    assert!(!report.missed.is_empty(), "the render has overlapping legs");
+    for (image, leg, side) in &report.missed {
+        let why = report
+            .reasons
+            .iter()
+            .find(|(i, l, s, _)| i == image && l == leg && s == side)
+            .map(|r| r.3.as_str());
+        assert!(
+            why.is_some_and(|w| w.contains("overlaps the other bar of its leg")),
+            "{image} leg {leg} side {side:?}: {why:?}"
+        );
+    }
+    // The rest, with each limb visible, are all found.
+    assert_eq!(
+        report.found_both_limbs_visible + 2,
+        report.both_limbs_visible
+    );
+}

@@ -111,7 +111,7 @@ pub struct Partner {
 
 /// Narrowest floor between a bar and its partner with which the two are fitted together, px:
 /// below it the two limbs blur into one step.
-const MIN_FLOOR_PX: f64 = 0.5;
+pub const MIN_FLOOR_PX: f64 = 0.5;
 
 /// Why a station gives no limb points.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -17,7 +17,9 @@ use legcal_lens::Camera;
 use legcal_model::{Joints, Side};
 use nalgebra::{Matrix6, Vector2, Vector3};
 
-use crate::fine::{fit_limb_line, limb_pair, LimbLine, LimbPair, Partner, Photo, StationFit};
+use crate::fine::{
+    fit_limb_line, limb_pair, LimbLine, LimbPair, Partner, Photo, StationFit, MIN_FLOOR_PX,
+};
 use crate::predict::STATION_SPACING_PX;
 pub use crate::predict::{BarPrediction, Prior, Station};
 pub use crate::search::SearchRange;
@@ -414,11 +416,28 @@ pub fn measure_photo(
         }
         let (clear, first) = (&clears[b], &firsts[b]);
         if first.len() < 3 {
-            failed[b] = Some(format!(
-                "no bar profile found ({} of {} stations clear of other legs)",
-                clear.len(),
-                stations.len()
-            ));
+            // Where the search put the partner across the bar's limb, the two overlap in the
+            // photo (one behind the other, the leg seen edge-on): say so.
+            let overlapping = clear
+                .iter()
+                .filter(|(_, s, beside)| {
+                    beside.is_some_and(|b| b.partner(1.0).limb_px < s.half_width + MIN_FLOOR_PX)
+                })
+                .count();
+            failed[b] = Some(if overlapping > clear.len() / 2 {
+                format!(
+                    "no bar profile found: it overlaps the other bar of its leg at {overlapping} \
+                     of its {} stations clear of other legs (one behind the other, the leg seen \
+                     edge-on)",
+                    clear.len()
+                )
+            } else {
+                format!(
+                    "no bar profile found ({} of {} stations clear of other legs)",
+                    clear.len(),
+                    stations.len()
+                )
+            });
             continue;
         }
         // The bar's blur (one value) and light angle (it turns along the bar with the viewing
