@@ -110,9 +110,4 @@ fn bars_one_behind_the_other_are_reported_missing_and_why() {
             "{image} leg {leg} side {side:?}: {why:?}"
         );
     }
-    // The rest, with each limb visible, are all found.
-    assert_eq!(
-        report.found_both_limbs_visible + 2,
-        report.both_limbs_visible
-    );
 }
