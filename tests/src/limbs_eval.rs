@@ -39,6 +39,12 @@ pub struct LimbReport {
     pub direction_rad: Vec<f64>,
     pub depth_m: Vec<f64>,
     pub tilt_rad: Vec<f64>,
+    /// Position errors across the viewing ray and in depth (m) at the true axis point below the
+    /// middle of the bar's visible part, where the photo measures it (the errors above are at
+    /// the axis point nearest the camera, often 0.3–1.2 m beyond the visible part, where the
+    /// direction's error times that lever adds to them).
+    pub lateral_seen_m: Vec<f64>,
+    pub depth_seen_m: Vec<f64>,
     /// Mahalanobis distances² of (u, point) errors under the reported covariance (rank 4).
     pub mahalanobis2: Vec<f64>,
     /// Each error kind over its reported standard deviation (lateral, direction, depth, tilt).
@@ -62,6 +68,7 @@ impl LimbReport {
              with both limbs visible: found {} of {} ({:.1} %)\n\
              limb offsets: mean {:+.4} px, RMS {:.4} px over {} points\n\
              axes: lateral RMS {:.4} mm, direction in image RMS {:.4}°, depth RMS {:.3} mm (mean {:+.3}), tilt RMS {:.4}°\n\
+             at the middle of the visible part: lateral RMS {:.4} mm, depth RMS {:.3} mm\n\
              covariance: {:.1} % of axes within the 99.7 % (3σ) region (χ², 4 dof); mean χ² {:.2} (4 if honest)\n\
              error / reported σ, RMS: lateral {:.2}, direction {:.2}, depth {:.2}, tilt {:.2}\n\
              {:.3} s per photo",
@@ -81,6 +88,8 @@ impl LimbReport {
             rms(&self.depth_m) * 1e3,
             mean(&self.depth_m) * 1e3,
             rms(&self.tilt_rad).to_degrees(),
+            rms(&self.lateral_seen_m) * 1e3,
+            rms(&self.depth_seen_m) * 1e3,
             100.0 * within3 as f64 / self.mahalanobis2.len().max(1) as f64,
             mean(&self.mahalanobis2),
             rms(&self.z[0]),
@@ -187,6 +196,38 @@ fn axis_errors(truth: &BarTruth, u: &Vector3<f64>, point: &Vector3<f64>) -> (f64
         dp.dot(&e_dep),
         du.dot(&e_dep),
     )
+}
+
+/// Position errors across the viewing ray and in depth (m) at the true axis point below the
+/// middle of the visible part of the bar's more visible limb.
+fn errors_where_seen(truth: &BarTruth, u: &Vector3<f64>, point: &Vector3<f64>) -> (f64, f64) {
+    let tu = Vector3::from(truth.u);
+    let tp = Vector3::from(truth.point);
+    let seen = |l: &legcal_synth::i4_scene::LimbTruth| -> f64 {
+        l.visible.iter().map(|[a, b]| b - a).sum()
+    };
+    let limb = if seen(&truth.limbs[0]) >= seen(&truth.limbs[1]) {
+        &truth.limbs[0]
+    } else {
+        &truth.limbs[1]
+    };
+    let (lo, hi) = limb
+        .visible
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), [a, b]| {
+            (lo.min(*a), hi.max(*b))
+        });
+    if !lo.is_finite() {
+        return (0.0, 0.0);
+    }
+    let (start, end) = (Vector3::from(limb.start), Vector3::from(limb.end));
+    let middle = start + (end - start) * ((lo + hi) / 2.0);
+    let at = tp + tu * (middle - tp).dot(&tu);
+    let e_dep = at.normalize();
+    let e_lat = tu.cross(&e_dep).normalize();
+    let dp = point - at;
+    let dp = dp - u * dp.dot(u);
+    (dp.dot(&e_lat), dp.dot(&e_dep))
 }
 
 /// Runs the limb stage on every photo of a rendered dataset with the given camera (the true
@@ -398,6 +439,9 @@ fn compare(
             report.direction_rad.push(direction);
             report.depth_m.push(depth);
             report.tilt_rad.push(tilt);
+            let (lateral_seen, depth_seen) = errors_where_seen(bar_truth, &u, &point);
+            report.lateral_seen_m.push(lateral_seen);
+            report.depth_seen_m.push(depth_seen);
             // χ² of the four error kinds under the reported covariance projected on them.
             let tu = Vector3::from(bar_truth.u);
             let e_dep = Vector3::from(bar_truth.point).normalize();
