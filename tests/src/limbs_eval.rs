@@ -462,6 +462,18 @@ fn compare(
                 .try_inverse()
                 .map(|inv| (e.transpose() * inv * e)[(0, 0)])
                 .unwrap_or(f64::INFINITY);
+            if std::env::var("LEGCAL_DEBUG").is_ok() && m2 > 13.28 {
+                let sd = |k: usize| cov4[(k, k)].max(0.0).sqrt();
+                eprintln!(
+                    "{image}: leg {} side {:+} outside 3σ (χ² {m2:.1}): lateral {:+.1}σ, direction {:+.1}σ, depth {:+.1}σ, tilt {:+.1}σ",
+                    bar_truth.leg,
+                    bar_truth.side,
+                    lateral / sd(0),
+                    direction / sd(1),
+                    depth / sd(2),
+                    tilt / sd(3)
+                );
+            }
             report.mahalanobis2.push(m2);
             for k in 0..4 {
                 report.z[k].push(e[k] / cov4[(k, k)].max(0.0).sqrt());
