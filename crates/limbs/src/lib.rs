@@ -381,6 +381,8 @@ pub fn measure_photo(
                 })
                 .collect::<Vec<_>>()
         };
+    // The median ratio of fitted to searched width over first-pass fits.
+    let width_ratio = |fits: &[(usize, f64, f64, f64)]| median(fits.iter().map(|f| f.3).collect());
     let mut firsts: Vec<_> = clears.iter().map(|c| first_pass(c, 1.0, None)).collect();
     // A bar whose every station is close beside the other (the parallelogram seen nearly
     // edge-on) gets a second chance with the photo's blur, the median of the other bars',
@@ -390,7 +392,7 @@ pub fn measure_photo(
     let blurs: Vec<f64> = firsts.iter().flatten().map(|f| f.1).collect();
     if blurs.len() >= 3 {
         let blur = median(blurs).min(1.0);
-        let ratio = median(firsts.iter().flatten().map(|f| f.3).collect());
+        let ratio = width_ratio(&firsts.concat());
         for (first, clear) in firsts.iter_mut().zip(&clears) {
             if first.len() < 3 && blur < 1.0 {
                 *first = first_pass(clear, blur, None);
@@ -402,8 +404,7 @@ pub fn measure_photo(
     }
     // Each bar's held fits: its blur and light angle from the first pass, then every clear
     // station with those held.
-    let mut hows: Vec<Vec<(&Station, StationFit, Option<Beside>)>> =
-        vec![Vec::new(); located.len()];
+    let mut hows: Vec<Vec<(&Station, StationFit)>> = vec![Vec::new(); located.len()];
     let mut pairs: Vec<Vec<LimbPair>> = vec![Vec::new(); located.len()];
     let mut failed: Vec<Option<String>> = vec![None; located.len()];
     for (b, stations) in located.iter().enumerate() {
@@ -458,12 +459,12 @@ pub fn measure_photo(
         let theta_at = robust_line(&angles);
         // The held fits start from the first pass's width (the search places the limbs where
         // the gradient peaks, inside a shaded bar's silhouette).
-        let ratio = median(first.iter().map(|f| f.3).collect());
+        let ratio = width_ratio(first);
         // The partner's width as its own first pass found it, else as this bar's.
         let partner_ratio = partner_of(&predicted, b)
             .map(|o| &firsts[o])
             .filter(|f| f.len() >= 3)
-            .map_or(ratio, |f| median(f.iter().map(|f| f.3).collect()));
+            .map_or(ratio, |f| width_ratio(f));
         hows[b] = clear
             .iter()
             .map(|(k, s, beside)| {
@@ -473,12 +474,12 @@ pub fn measure_photo(
                     partner: beside.map(|b| b.partner(partner_ratio)),
                     ..StationFit::default()
                 };
-                (*s, how, *beside)
+                (*s, how)
             })
             .collect();
         pairs[b] = hows[b]
             .iter()
-            .filter_map(|(s, how, _)| limb_pair(&photo, s, how).ok())
+            .filter_map(|(s, how)| limb_pair(&photo, s, how).ok())
             .collect();
     }
     // Where a bar was fitted together with its partner, the partner was placed as the search
@@ -498,9 +499,10 @@ pub fn measure_photo(
             }
             let refitted: Vec<LimbPair> = hows[b]
                 .iter()
-                .filter_map(|(s, how, beside)| {
+                .filter_map(|(s, how)| {
                     let how = StationFit {
-                        partner: beside
+                        partner: how
+                            .partner
                             .and_then(|_| partner_from_fits(s, &pairs[o]))
                             .or(how.partner),
                         ..*how
