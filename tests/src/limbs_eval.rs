@@ -184,18 +184,35 @@ fn limb_distance_px(
 fn axis_errors(truth: &BarTruth, u: &Vector3<f64>, point: &Vector3<f64>) -> (f64, f64, f64, f64) {
     let tu = Vector3::from(truth.u);
     let tp = Vector3::from(truth.point);
-    let e_dep = tp.normalize();
-    let e_lat = tu.cross(&e_dep).normalize();
-    // The measured axis' point nearest the true X0 along the true axis direction.
-    let dp = point - tp;
-    let dp = dp - u * dp.dot(u);
+    let (e_lat, e_dep) = viewing_frame(&tu, &tp);
+    let (lateral, depth) = position_errors(&tu, &tp, u, point);
     let du = u - tu;
-    (
-        dp.dot(&e_lat),
-        du.dot(&e_lat),
-        dp.dot(&e_dep),
-        du.dot(&e_dep),
-    )
+    (lateral, du.dot(&e_lat), depth, du.dot(&e_dep))
+}
+
+/// Across the true axis and the viewing ray to its point `at`, and along that ray.
+fn viewing_frame(tu: &Vector3<f64>, at: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let e_dep = at.normalize();
+    (tu.cross(&e_dep).normalize(), e_dep)
+}
+
+/// The measured axis' position error at the true axis point `at` (its point nearest `at`
+/// along the measured direction), across the viewing ray and along it, m.
+fn position_errors(
+    tu: &Vector3<f64>,
+    at: &Vector3<f64>,
+    u: &Vector3<f64>,
+    point: &Vector3<f64>,
+) -> (f64, f64) {
+    let (e_lat, e_dep) = viewing_frame(tu, at);
+    let dp = point - at;
+    let dp = dp - u * dp.dot(u);
+    (dp.dot(&e_lat), dp.dot(&e_dep))
+}
+
+/// The visible share of a limb's length.
+fn visible_length(limb: &legcal_synth::i4_scene::LimbTruth) -> f64 {
+    limb.visible.iter().map(|[a, b]| b - a).sum()
 }
 
 /// Position errors across the viewing ray and in depth (m) at the true axis point below the
@@ -203,10 +220,7 @@ fn axis_errors(truth: &BarTruth, u: &Vector3<f64>, point: &Vector3<f64>) -> (f64
 fn errors_where_seen(truth: &BarTruth, u: &Vector3<f64>, point: &Vector3<f64>) -> (f64, f64) {
     let tu = Vector3::from(truth.u);
     let tp = Vector3::from(truth.point);
-    let seen = |l: &legcal_synth::i4_scene::LimbTruth| -> f64 {
-        l.visible.iter().map(|[a, b]| b - a).sum()
-    };
-    let limb = if seen(&truth.limbs[0]) >= seen(&truth.limbs[1]) {
+    let limb = if visible_length(&truth.limbs[0]) >= visible_length(&truth.limbs[1]) {
         &truth.limbs[0]
     } else {
         &truth.limbs[1]
@@ -222,12 +236,7 @@ fn errors_where_seen(truth: &BarTruth, u: &Vector3<f64>, point: &Vector3<f64>) -
     }
     let (start, end) = (Vector3::from(limb.start), Vector3::from(limb.end));
     let middle = start + (end - start) * ((lo + hi) / 2.0);
-    let at = tp + tu * (middle - tp).dot(&tu);
-    let e_dep = at.normalize();
-    let e_lat = tu.cross(&e_dep).normalize();
-    let dp = point - at;
-    let dp = dp - u * dp.dot(u);
-    (dp.dot(&e_lat), dp.dot(&e_dep))
+    position_errors(&tu, &(tp + tu * (middle - tp).dot(&tu)), u, point)
 }
 
 /// Runs the limb stage on every photo of a rendered dataset with the given camera (the true
@@ -350,10 +359,7 @@ fn compare(
             let found = bars
                 .iter()
                 .find(|b| b.leg + 1 == bar_truth.leg && b.side == side);
-            let both = bar_truth
-                .limbs
-                .iter()
-                .all(|l| l.visible.iter().map(|[a, b]| b - a).sum::<f64>() >= 0.3);
+            let both = bar_truth.limbs.iter().all(|l| visible_length(l) >= 0.3);
             if visible && both {
                 report.both_limbs_visible += 1;
                 report.found_both_limbs_visible += usize::from(found.is_some());
@@ -443,9 +449,8 @@ fn compare(
             report.lateral_seen_m.push(lateral_seen);
             report.depth_seen_m.push(depth_seen);
             // χ² of the four error kinds under the reported covariance projected on them.
-            let tu = Vector3::from(bar_truth.u);
-            let e_dep = Vector3::from(bar_truth.point).normalize();
-            let e_lat = tu.cross(&e_dep).normalize();
+            let (e_lat, e_dep) =
+                viewing_frame(&Vector3::from(bar_truth.u), &Vector3::from(bar_truth.point));
             let mut j = nalgebra::Matrix4x6::zeros();
             for k in 0..3 {
                 j[(0, 3 + k)] = e_lat[k];
