@@ -5,7 +5,7 @@
 
 use legcal_limbs::SearchRange;
 use legcal_synth::simulate::{simulate, Preset};
-use legcal_tests::limbs_eval::evaluate;
+use legcal_tests::limbs_eval::{evaluate, LimbReport};
 use nalgebra::Point3;
 
 /// The limb-stage issue's criteria.
@@ -15,22 +15,36 @@ const LIMB_RMS_MAX_PX: f64 = 0.1;
 const LATERAL_RMS_MAX_M: f64 = 0.05e-3;
 const DIRECTION_RMS_MAX_DEG: f64 = 0.02;
 
+/// The paper-like preset with 2 photos per locked actuator, `free_photos` free ones and 5
+/// boards.
+fn small_preset(free_photos: usize) -> Preset {
+    let mut preset = Preset::paper_like();
+    preset.scenario.lock_photos = 2;
+    preset.scenario.free_photos = free_photos;
+    preset.board_photos = 5;
+    preset
+}
+
+/// The limb stage on a fresh render of `preset` with `seed`, with the true camera, against
+/// the render's truth.
+fn rendered_and_evaluated(preset: &Preset, seed: u64) -> LimbReport {
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("set");
+    simulate(preset, seed, &out, false, &|_, _| {}).unwrap();
+    let report = evaluate(&out, &preset.camera, &SearchRange::default()).unwrap();
+    eprintln!("seed {seed}:\n{}", report.summary());
+    report
+}
+
 #[test]
 fn bars_limbs_and_axes_of_fresh_renders_match_the_truth() {
     for (seed, camera_position) in [
         (21, Point3::new(0.0, 0.5, 0.9)),
         (22, Point3::new(0.05, 0.45, 0.95)),
     ] {
-        let mut preset = Preset::paper_like();
-        preset.scenario.lock_photos = 2;
-        preset.scenario.free_photos = 2;
-        preset.board_photos = 5;
+        let mut preset = small_preset(2);
         preset.scenario.camera_position_in_base = camera_position;
-        let root = tempfile::tempdir().unwrap();
-        let out = root.path().join("set");
-        simulate(&preset, seed, &out, false, &|_, _| {}).unwrap();
-        let report = evaluate(&out, &preset.camera, &SearchRange::default()).unwrap();
-        eprintln!("seed {seed}:\n{}", report.summary());
+        let report = rendered_and_evaluated(&preset, seed);
         assert!(
             report.found_fraction() >= FOUND_FRACTION_MIN,
             "found {:.3} of the visible bars",
@@ -65,16 +79,9 @@ fn bars_are_found_and_named_with_the_camera_prior_50_mm_and_5_degrees_off() {
     // Only finding and association are asserted here: with this prior the lateral RMS of the
     // 40-photo set of seed 5 is 0.072 mm, over the 0.05 mm criterion (one bar near the
     // plate's edge), which is open in the limb-stage issue.
-    let mut preset = Preset::paper_like();
-    preset.scenario.lock_photos = 2;
-    preset.scenario.free_photos = 4;
-    preset.board_photos = 5;
+    let mut preset = small_preset(4);
     preset.camera_prior_error = (0.05, 5.0);
-    let root = tempfile::tempdir().unwrap();
-    let out = root.path().join("set");
-    simulate(&preset, 5, &out, false, &|_, _| {}).unwrap();
-    let report = evaluate(&out, &preset.camera, &SearchRange::default()).unwrap();
-    eprintln!("{}", report.summary());
+    let report = rendered_and_evaluated(&preset, 5);
     assert!(
         report.found_fraction() >= FOUND_FRACTION_MIN,
         "found {:.3} of the visible bars",
@@ -88,15 +95,7 @@ fn bars_are_found_and_named_with_the_camera_prior_50_mm_and_5_degrees_off() {
 /// seed 41 is such a bar, reported missing and why, not guessed.
 #[test]
 fn bars_one_behind_the_other_are_reported_missing_and_why() {
-    let mut preset = Preset::paper_like();
-    preset.scenario.lock_photos = 2;
-    preset.scenario.free_photos = 2;
-    preset.board_photos = 5;
-    let root = tempfile::tempdir().unwrap();
-    let out = root.path().join("set");
-    simulate(&preset, 41, &out, false, &|_, _| {}).unwrap();
-    let report = evaluate(&out, &preset.camera, &SearchRange::default()).unwrap();
-    eprintln!("{}", report.summary());
+    let report = rendered_and_evaluated(&small_preset(2), 41);
     assert_eq!(report.wrong_associations, 0);
     assert!(!report.missed.is_empty(), "the render has overlapping legs");
     for (image, leg, side) in &report.missed {
