@@ -1,6 +1,10 @@
 //! Time of the limb stage on a dataset against the time to decode its photos (the floor).
 //!
-//! `cargo run --release -p legcal-tests --example limbs_bench -- DATASET CAMERA.json`
+//! `cargo run --release -p legcal-tests --example limbs_bench -- DATASET CAMERA.json [--one-core N]`
+//!
+//! With `--one-core N`, only the one-core part, on N photos (every 4th): short enough for
+//! `valgrind --tool=callgrind`, whose instruction counts repeat where the timings vary by
+//! ±15 % from run to run.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // benchmark code: a failure should stop it loudly
 
@@ -23,6 +27,16 @@ fn main() {
     .unwrap()
     .camera()
     .unwrap();
+    let one_core_only: Option<usize> = match std::env::args().nth(3).as_deref() {
+        Some("--one-core") => Some(
+            std::env::args()
+                .nth(4)
+                .and_then(|n| n.parse().ok())
+                .expect("--one-core N: a number of photos"),
+        ),
+        Some(other) => panic!("unknown option {other}: --one-core N"),
+        None => None,
+    };
     let config = I4Config::load(&dataset.join("i4.toml")).unwrap();
     let rows = legs_csv::load(&dataset.join("legs.csv")).unwrap();
     let prior = Prior {
@@ -39,21 +53,27 @@ fn main() {
         })
         .collect();
     let decode = started.elapsed().as_secs_f64();
+    let sample: Vec<usize> = (0..rows.len())
+        .step_by(4)
+        .take(one_core_only.unwrap_or(usize::MAX))
+        .collect();
     let started = Instant::now();
-    let bars: usize = rows
-        .par_iter()
-        .zip(&photos)
-        .map(|(r, p)| {
-            measure_photo(p, &camera, &prior, &r.q, &SearchRange::default())
-                .map(|m| m.bars.len())
-                .unwrap_or(0)
-        })
-        .sum();
+    let bars: usize = if one_core_only.is_some() {
+        0
+    } else {
+        rows.par_iter()
+            .zip(&photos)
+            .map(|(r, p)| {
+                measure_photo(p, &camera, &prior, &r.q, &SearchRange::default())
+                    .map(|m| m.bars.len())
+                    .unwrap_or(0)
+            })
+            .sum()
+    };
     let measure = started.elapsed().as_secs_f64();
     let threads = rayon::current_num_threads();
     // The parts, one photo after another on one core: the gradients, the search, the rest
     // (edge profiles, limb lines, axes).
-    let sample: Vec<usize> = (0..rows.len()).step_by(4).collect();
     let (mut gradients, mut search, mut whole) = (0.0, 0.0, 0.0);
     for &i in &sample {
         let (w, h) = (camera.width as usize, camera.height as usize);
@@ -86,6 +106,9 @@ fn main() {
         per(search),
         per(whole - gradients - search)
     );
+    if one_core_only.is_some() {
+        return;
+    }
     println!(
         "{} photos, {bars} bars, {threads} threads: decode {decode:.2} s, limb stage {measure:.2} s ({:.0} ms per photo per core), ratio {:.0}",
         rows.len(),
