@@ -241,13 +241,19 @@ pub struct LimbLine {
 
 /// Fits the plane through the optical centre and the edge points (weighted, with 3-σ
 /// rejection). `None` with fewer than 8 points.
+///
+/// No point's σ is taken below half the median of the limb's (nor below 0.01 px): one limb's
+/// stations see the same bar and floor, so a station claiming much less is a fit that went
+/// wrong (seed 31's legs/0016.png: one at 0.010 px among 0.05–0.4, 0.5 px off its limb, which
+/// weighted 100 times the others tilted the line 0.27 px off all of them).
 pub fn fit_limb_line(camera: &Camera, points: &[(Vector2<f64>, f64)]) -> Option<LimbLine> {
     let f = (camera.fx * camera.fy).sqrt();
+    let floor = (0.5 * crate::median(points.iter().map(|(_, std)| *std).collect())).max(0.01);
     let rays: Vec<(Vector3<f64>, f64, Vector2<f64>)> = points
         .iter()
         .filter_map(|(p, std)| {
             let xy = camera.undistort_normalized(*p)?;
-            Some((Vector3::new(xy.x, xy.y, 1.0), std.max(0.01), *p))
+            Some((Vector3::new(xy.x, xy.y, 1.0), std.max(floor), *p))
         })
         .collect();
     let mut used: Vec<bool> = vec![true; rays.len()];
@@ -370,4 +376,55 @@ pub fn fit_limb_line(camera: &Camera, points: &[(Vector2<f64>, f64)]) -> Option<
         ends: [foot + along * low, foot + along * high],
         points_px,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points on the line `y = 300 + 0.25 (x − 100)` every 5 px, with `std_px`, and a
+    /// deterministic ripple of 0.02 px.
+    fn limb(std_px: f64) -> Vec<(Vector2<f64>, f64)> {
+        (0..60)
+            .map(|k| {
+                let x = 100.0 + 5.0 * k as f64;
+                let y = 300.0 + 0.25 * (x - 100.0) + 0.02 * (k as f64 * 1.3).sin();
+                (Vector2::new(x, y), std_px)
+            })
+            .collect()
+    }
+
+    /// Distance (px) of the pixel `p` from the fitted line.
+    fn distance_px(camera: &Camera, line: &LimbLine, p: Vector2<f64>) -> f64 {
+        let xy = camera.undistort_normalized(p).unwrap();
+        let n = line.normal;
+        n.dot(&Vector3::new(xy.x, xy.y, 1.0)) / n.x.hypot(n.y) * camera.fx
+    }
+
+    #[test]
+    fn one_overconfident_station_off_the_limb_does_not_tilt_the_line() {
+        let camera = Camera::new(1024, 768, 800.0, 800.0, 512.0, 384.0, &[0.0; 5]).unwrap();
+        let mut points = limb(0.05);
+        // Seed 31's legs/0016.png: a station over a dark patch at the bar's end claimed
+        // 0.010 px and sat 0.5 px off its limb (its neighbours 0.1–0.5 px); the line through
+        // it missed the rest by 0.27 px (median) and kept them all.
+        let end = points.len() - 1;
+        points[end - 4].0.y -= 0.5;
+        points[end - 4].1 = 0.01;
+        let line = fit_limb_line(&camera, &points).unwrap();
+        let worst = limb(0.05)
+            .iter()
+            .take(end - 6)
+            .map(|(p, _)| distance_px(&camera, &line, *p).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 0.03,
+            "the good points are up to {worst:.3} px off the line"
+        );
+        assert_eq!(
+            line.points_used,
+            points.len() - 1,
+            "the station off the limb is left out"
+        );
+    }
 }
