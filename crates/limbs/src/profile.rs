@@ -18,7 +18,7 @@
 
 use std::sync::OnceLock;
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{Cholesky, SMatrix, SVector, U4};
 
 fn normal_pdf(z: f64) -> f64 {
     (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt()
@@ -229,28 +229,65 @@ fn sliver_rule(xi_a: f64, s: f64) -> &'static [(f64, f64)] {
     }
 }
 
-/// `∫_{−1}^{ξa} √(1 − ξ²) φ((t − ξ)/s)/s dξ`, with `ξ = −1 + v²` (smooth in `v`), and its
-/// slopes in `t` and `s` (the kernel's: `∂K/∂t = −z K / s`, `∂K/∂s = (z² − 1) K / s` with
-/// `z = (t − ξ)/s`), by the Gauss–Legendre `rule` in `v`.
-fn sliver(t: f64, s: f64, xi_a: f64, rule: &[(f64, f64)]) -> [f64; 3] {
-    let top = (1.0 + xi_a).max(0.0).sqrt();
-    // Nothing to integrate, or the kernel is more than 7 widths from the sliver.
-    if top <= 0.0 || t > xi_a + 7.0 * s || t < -1.0 - 7.0 * s {
-        return [0.0; 3];
-    }
-    let half = top / 2.0;
-    let mut sum = [0.0; 3];
-    for &(node, weight) in rule {
-        for v in [half * (1.0 - node), half * (1.0 + node)] {
-            let xi = -1.0 + v * v;
-            let z = (t - xi) / s;
-            let kernel = weight * 2.0 * v * v * (2.0 - v * v).max(0.0).sqrt() * normal_pdf(z) / s;
-            sum[0] += kernel;
-            sum[1] -= kernel * z / s;
-            sum[2] += kernel * (z * z - 1.0) / s;
+/// The quadrature of the sliver `[−1, ξa]` under a kernel of width `s`, for every sample of a
+/// parameter point: with `ξ = −1 + v²` (smooth in `v`), the Gauss–Legendre `rule` in `v`; its
+/// nodes `ξ_j` and weights, the integrand's `√(1 − ξ²)`, the change of variable and the
+/// normal density's `1/(s√2π)` folded in.
+#[derive(Clone, Copy, Debug)]
+struct Sliver {
+    xi_a: f64,
+    s: f64,
+    inv_s: f64,
+    len: usize,
+    xi: [f64; 24],
+    weight: [f64; 24],
+}
+
+impl Sliver {
+    fn new(s: f64, xi_a: f64) -> Sliver {
+        let rule = sliver_rule(xi_a, s);
+        let top = (1.0 + xi_a).max(0.0).sqrt();
+        let half = top / 2.0;
+        let mut sliver = Sliver {
+            xi_a,
+            s,
+            inv_s: 1.0 / s,
+            len: 0,
+            xi: [0.0; 24],
+            weight: [0.0; 24],
+        };
+        if top <= 0.0 {
+            return sliver;
         }
+        for &(node, weight) in rule {
+            for v in [half * (1.0 - node), half * (1.0 + node)] {
+                sliver.xi[sliver.len] = -1.0 + v * v;
+                sliver.weight[sliver.len] =
+                    half * weight * 2.0 * v * v * (2.0 - v * v).max(0.0).sqrt()
+                        / (s * (2.0 * std::f64::consts::PI).sqrt());
+                sliver.len += 1;
+            }
+        }
+        sliver
     }
-    sum.map(|v| v * half)
+
+    /// `∫_{−1}^{ξa} √(1 − ξ²) φ((t − ξ)/s)/s dξ` and its slopes in `t` and `s` (the kernel's:
+    /// `∂K/∂t = −z K / s`, `∂K/∂s = (z² − 1) K / s` with `z = (t − ξ)/s`).
+    fn at(&self, t: f64) -> [f64; 3] {
+        // Nothing to integrate, or the kernel is more than 7 widths from the sliver.
+        if self.len == 0 || t > self.xi_a + 7.0 * self.s || t < -1.0 - 7.0 * self.s {
+            return [0.0; 3];
+        }
+        let mut sum = [0.0; 3];
+        for j in 0..self.len {
+            let z = (t - self.xi[j]) * self.inv_s;
+            let kernel = self.weight[j] * (-0.5 * z * z).exp();
+            sum[0] += kernel;
+            sum[1] -= kernel * z;
+            sum[2] += kernel * (z * z - 1.0);
+        }
+        [sum[0], sum[1] * self.inv_s, sum[2] * self.inv_s]
+    }
 }
 
 /// `∫_{a}^{b} ξ φ((t − ξ)/s)/s dξ` and its slopes in `t` and `s`, given the normal at
@@ -277,7 +314,7 @@ struct Shape {
     cos: f64,
     theta: f64,
     column: Column,
-    rule: &'static [(f64, f64)],
+    sliver: Sliver,
 }
 
 impl Shape {
@@ -294,7 +331,7 @@ impl Shape {
             cos,
             theta,
             column: Column::at(s),
-            rule: sliver_rule(-cos, s),
+            sliver: Sliver::new(s, -cos),
         }
     }
 
@@ -326,7 +363,7 @@ impl Shape {
         // with its slopes in (t, s).
         let (linear, root) = if self.theta >= 0.0 {
             // Lit over [−cos θ, 1].
-            let cut = sliver(t, s, -cos, self.rule);
+            let cut = self.sliver.at(t);
             let ends = [Normal::at((-cos - t) / s), n_right.mirrored()];
             (
                 blurred_linear(t, s, [-cos, 1.0], ends),
@@ -334,7 +371,7 @@ impl Shape {
             )
         } else {
             // Lit over [−1, cos θ]: the mirror image.
-            let cut = sliver(-t, s, -cos, self.rule);
+            let cut = self.sliver.at(-t);
             let ends = [n_left, Normal::at((cos - t) / s)];
             (
                 blurred_linear(t, s, [-1.0, cos], ends),
@@ -426,18 +463,59 @@ pub struct ProfileFit {
     pub limb_contrast: [f64; 2],
 }
 
-/// The variable-projection problem at one point `(c, w, σ, θ)`: residuals, the linear
-/// amplitudes, and the residuals' exact Jacobian (`jacobian[i][k] = ∂r_i/∂p_k`, Golub–Pereyra:
-/// `∂r/∂p_k = −A_k a − A N⁻¹ (A_kᵀ r − Aᵀ A_k a)` with `A_k = ∂A/∂p_k`, `N = AᵀA`).
+/// The variable-projection problem at one point `(c, w, σ, θ)`: residuals and the linear
+/// amplitudes, and what the residuals' Jacobian is formed from (the basis rows, their slopes
+/// and the factor of `N = AᵀA`); the Jacobian itself only for a point the descent keeps.
 struct Projection {
     residual: Vec<f64>,
-    amplitudes: [f64; 4],
-    jacobian: Vec<[f64; 4]>,
+    amplitudes: SVector<f64, 4>,
+    rows: Vec<SVector<f64, 4>>,
+    slopes: Vec<[[f64; 4]; 4]>,
+    solver: Cholesky<f64, U4>,
 }
 
 impl Projection {
     fn cost(&self) -> f64 {
         self.residual.iter().map(|r| r * r).sum()
+    }
+
+    /// The residuals' exact Jacobian in the first `free` of `(c, w, σ, θ)` (`[i][k] =
+    /// ∂r_i/∂p_k`, the held columns zero), Golub–Pereyra: `∂r/∂p_k = −A_k a − A N⁻¹ (A_kᵀ r −
+    /// Aᵀ A_k a)` with `A_k = ∂A/∂p_k`.
+    fn jacobian(&self, free: usize) -> Vec<[f64; 4]> {
+        // d_k = A_k a per sample; g_k = N⁻¹ (A_kᵀ r − Aᵀ d_k).
+        let mut g = [SVector::<f64, 4>::zeros(); 4];
+        let moved: Vec<[f64; 4]> = self
+            .slopes
+            .iter()
+            .zip(&self.rows)
+            .zip(&self.residual)
+            .map(|((slopes, row), r)| {
+                std::array::from_fn(|k| {
+                    if k >= free {
+                        return 0.0;
+                    }
+                    let slope = SVector::<f64, 4>::from(slopes[k]);
+                    let d = slope.dot(&self.amplitudes);
+                    g[k] += slope * *r - row * d;
+                    d
+                })
+            })
+            .collect();
+        let g = g.map(|v| self.solver.solve(&v));
+        moved
+            .iter()
+            .zip(&self.rows)
+            .map(|(d, row)| {
+                std::array::from_fn(|k| {
+                    if k < free {
+                        -d[k] - row.dot(&g[k])
+                    } else {
+                        0.0
+                    }
+                })
+            })
+            .collect()
     }
 }
 
@@ -475,25 +553,12 @@ fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<Projection> {
         .zip(&samples.value)
         .map(|(v, y)| y - v.dot(&amplitudes))
         .collect();
-    // d_k = A_k a per sample; g_k = N⁻¹ (A_kᵀ r − Aᵀ d_k).
-    let mut moved = vec![[0.0; 4]; n];
-    let mut g = [SVector::<f64, 4>::zeros(); 4];
-    for i in 0..n {
-        for k in 0..4 {
-            let slope = SVector::<f64, 4>::from(slopes[i][k]);
-            let d = slope.dot(&amplitudes);
-            moved[i][k] = d;
-            g[k] += slope * residual[i] - rows[i] * d;
-        }
-    }
-    let g = g.map(|v| solver.solve(&v));
-    let jacobian = (0..n)
-        .map(|i| std::array::from_fn(|k| -moved[i][k] - rows[i].dot(&g[k])))
-        .collect();
     Some(Projection {
         residual,
-        amplitudes: std::array::from_fn(|k| amplitudes[k]),
-        jacobian,
+        amplitudes,
+        rows,
+        slopes,
+        solver,
     })
 }
 
@@ -501,6 +566,10 @@ fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<Projection> {
 /// between 0.2 and 5 px, a light short of grazing.
 const LOWER: [f64; 4] = [f64::NEG_INFINITY, 0.6, 0.2, -1.5];
 const UPPER: [f64; 4] = [f64::INFINITY, f64::INFINITY, 5.0, 1.5];
+
+/// The length of a step in `(c, w, σ, θ)` (px and rad) below which the descent has converged:
+/// the limbs then move by a tenth of their noise at a station (~0.01 px) or less.
+const FINISHED_STEP: f64 = 1e-3;
 
 /// Levenberg–Marquardt over the first `free` of `(c, w, σ, θ)` from `p`, within the bounds,
 /// at most 20 steps; the point reached and its projection (each accepted trial's, kept with
@@ -511,13 +580,14 @@ fn descend(
     samples: &Samples,
     mut p: SVector<f64, 4>,
     free: usize,
-) -> Option<(SVector<f64, 4>, Projection)> {
+) -> Option<(SVector<f64, 4>, Projection, Vec<[f64; 4]>)> {
     let clamp = |q: &mut SVector<f64, 4>| {
         for k in 0..4 {
             q[k] = q[k].clamp(LOWER[k], UPPER[k]);
         }
     };
     let mut at_p = project(samples, &p)?;
+    let mut jacobian = at_p.jacobian(free);
     let mut current = at_p.cost();
     let mut lambda = 1e-3;
     for _ in 0..20 {
@@ -525,8 +595,7 @@ fn descend(
         // gradient, so their step is zero.
         let mut jtr = SVector::<f64, 4>::zeros();
         for k in 0..free {
-            jtr[k] = at_p
-                .jacobian
+            jtr[k] = jacobian
                 .iter()
                 .zip(&at_p.residual)
                 .map(|(j, r)| j[k] * r)
@@ -539,7 +608,7 @@ fn descend(
         let mut jtj = SMatrix::<f64, 4, 4>::identity();
         for &k in &moving {
             for &l in &moving {
-                jtj[(k, l)] = at_p.jacobian.iter().map(|j| j[k] * j[l]).sum();
+                jtj[(k, l)] = jacobian.iter().map(|j| j[k] * j[l]).sum();
             }
         }
         for k in 0..4 {
@@ -561,12 +630,22 @@ fn descend(
             };
             let mut q = p + step;
             clamp(&mut q);
+            // A Gauss–Newton step this short ends the descent where it lands, without a
+            // projection there (that last projection was a quarter of all); the projection
+            // kept is the one it started from, within `FINISHED_STEP` of it. Not beside a
+            // partner: there the floor between the two and its grey level trade against each
+            // other, the valley is flat, and a short step is not yet the end (seed 31's limbs
+            // beside partners moved 0.01–0.025 px, its depth RMS 1.20 → 1.22 mm).
+            if samples.other.is_none() && lambda <= 1e-2 && step.norm() < FINISHED_STEP {
+                return Some((q, at_p, jacobian));
+            }
             if let Some(trial) = project(samples, &q) {
                 let c = trial.cost();
                 if c < current {
-                    small = step.norm() < 1e-3 || (current - c) < 1e-7 * current;
+                    small = step.norm() < FINISHED_STEP || (current - c) < 1e-7 * current;
                     p = q;
                     current = c;
+                    jacobian = trial.jacobian(free);
                     at_p = trial;
                     lambda = (lambda * 0.3).max(1e-9);
                     improved = true;
@@ -579,7 +658,7 @@ fn descend(
             break;
         }
     }
-    Some((p, at_p))
+    Some((p, at_p, jacobian))
 }
 
 /// Fits the profile from a start `(c, w)`; the blur `sigma` and light angle `theta` are fitted
@@ -598,14 +677,14 @@ pub fn fit(
     }
     let start = SVector::<f64, 4>::new(c0, w0, sigma0, theta0);
     let free = if fit_shape { 4 } else { 2 };
-    let (p, at_p) = descend(samples, start, free)?;
+    let (p, at_p, jacobian) = descend(samples, start, free)?;
     let current = at_p.cost();
-    let amplitudes = at_p.amplitudes;
+    let amplitudes: [f64; 4] = at_p.amplitudes.into();
     let dof = (n as f64 - (4 + free) as f64).max(1.0);
     let variance = current / dof;
     // Covariance of (c, w) from the Gauss–Newton Hessian of the projected problem.
     let mut info = SMatrix::<f64, 2, 2>::zeros();
-    for j in &at_p.jacobian {
+    for j in &jacobian {
         for k in 0..2 {
             for l in 0..2 {
                 info[(k, l)] += j[k] * j[l];
@@ -818,7 +897,7 @@ mod derivative_tests {
             samples.value.push(value);
         }
         let p = SVector::<f64, 4>::new(0.3517, 3.8123, 1.05, 0.2);
-        let at = project(&samples, &p).unwrap();
+        let at = project(&samples, &p).unwrap().jacobian(4);
         for k in 0..4 {
             let h = 1e-6;
             let (mut up, mut down) = (p, p);
@@ -828,9 +907,9 @@ mod derivative_tests {
                 project(&samples, &up).unwrap(),
                 project(&samples, &down).unwrap(),
             );
-            for i in 0..xs.len() {
+            for (i, row) in at.iter().enumerate() {
                 let numeric = (a.residual[i] - b.residual[i]) / (2.0 * h);
-                let analytic = at.jacobian[i][k];
+                let analytic = row[k];
                 assert!(
                     (analytic - numeric).abs() < 2e-2 * (1.0 + numeric.abs()),
                     "sample {i}, p{k}: {analytic} vs {numeric}"
