@@ -84,23 +84,10 @@ const S_STEPS: usize = 96;
 fn sqrt_table() -> &'static SqrtTable {
     static TABLE: OnceLock<SqrtTable> = OnceLock::new();
     TABLE.get_or_init(|| {
-        // Gauss–Chebyshev of the second kind integrates √(1 − ξ²) f(ξ) with the weight exactly.
-        let nodes = 600;
-        // In increasing ξ, so that each t sums only the nodes within 9 kernel widths (the
-        // rest add below 1e-17 each; the table's build was 5 % of the limb stage).
-        let quad: Vec<(f64, f64)> = (1..=nodes)
-            .rev()
-            .map(|i| {
-                let angle = i as f64 * std::f64::consts::PI / (nodes as f64 + 1.0);
-                (
-                    angle.cos(),
-                    std::f64::consts::PI / (nodes as f64 + 1.0) * angle.sin().powi(2),
-                )
-            })
-            .collect();
         let mut values = Vec::with_capacity((T_STEPS + 1) * (S_STEPS + 1));
         for k in 0..=S_STEPS {
             let s = (S_MIN.ln() + (S_MAX.ln() - S_MIN.ln()) * k as f64 / S_STEPS as f64).exp();
+            let quad = chebyshev_nodes(s);
             for i in 0..=T_STEPS {
                 let t = -T_MAX + 2.0 * T_MAX * i as f64 / T_STEPS as f64;
                 let value = if s < 0.02 {
@@ -109,6 +96,7 @@ fn sqrt_table() -> &'static SqrtTable {
                     // closed-form edge near them would matter less than 1e-3.
                     sharp_blur(t, s)
                 } else {
+                    // Only the nodes within 9 kernel widths (the rest add below 1e-17 each).
                     let low = quad.partition_point(|(xi, _)| *xi < t - 9.0 * s);
                     let high = quad.partition_point(|(xi, _)| *xi <= t + 9.0 * s);
                     quad[low..high]
@@ -121,6 +109,25 @@ fn sqrt_table() -> &'static SqrtTable {
         }
         SqrtTable { values }
     })
+}
+
+/// Gauss–Chebyshev nodes of the second kind, which integrate `√(1 − ξ²) f(ξ)` with the weight
+/// exactly, for a kernel of width `s`: 4 per kernel width in the middle, where they are
+/// sparsest (`π/(n + 1)` apart), from 32 to 600; the table then holds `T` to 2e-14 (2 per width
+/// do too). With 600 for every width the build took 0.4 s, as long as four photos. In
+/// increasing ξ.
+fn chebyshev_nodes(s: f64) -> Vec<(f64, f64)> {
+    let nodes = ((4.0 * std::f64::consts::PI / s).ceil() as usize).clamp(32, 600);
+    (1..=nodes)
+        .rev()
+        .map(|i| {
+            let angle = i as f64 * std::f64::consts::PI / (nodes as f64 + 1.0);
+            (
+                angle.cos(),
+                std::f64::consts::PI / (nodes as f64 + 1.0) * angle.sin().powi(2),
+            )
+        })
+        .collect()
 }
 
 /// `T(t, s)` for a very narrow kernel: direct integration on a fine grid.
@@ -797,6 +804,34 @@ mod tests {
 #[cfg(test)]
 mod basis_tests {
     use super::*;
+
+    #[test]
+    fn the_table_holds_the_blurred_half_disc() {
+        let table = sqrt_table();
+        for k in (0..=S_STEPS).step_by(7).chain([S_STEPS]) {
+            let s = (S_MIN.ln() + (S_MAX.ln() - S_MIN.ln()) * k as f64 / S_STEPS as f64).exp();
+            if s < 0.02 {
+                continue; // the sharp rule's, to 1e-3 (the comment in `sqrt_table`)
+            }
+            for i in (0..=T_STEPS).step_by(37) {
+                let t = -T_MAX + 2.0 * T_MAX * i as f64 / T_STEPS as f64;
+                // ξ = sin φ: ∫ cos²φ K(t − sin φ) dφ over (−π/2, π/2), midpoints.
+                let steps = 40_000;
+                let h = std::f64::consts::PI / steps as f64;
+                let expected: f64 = (0..steps)
+                    .map(|m| {
+                        let phi = -std::f64::consts::FRAC_PI_2 + (m as f64 + 0.5) * h;
+                        phi.cos().powi(2) * normal_pdf((t - phi.sin()) / s) / s * h
+                    })
+                    .sum();
+                let got = table.values[k * (T_STEPS + 1) + i];
+                assert!(
+                    (got - expected).abs() < 1e-12,
+                    "t {t} s {s}: {got} vs {expected}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn the_lambert_basis_is_the_blurred_clamped_lambert_profile() {
