@@ -130,24 +130,29 @@ fn blur(
     let end = (width.saturating_sub(radius)).div_ceil(step).min(w);
     let interior = radius.div_ceil(step).min(end)..end;
     let mut across = vec![0.0; w * height];
+    // On a coarser grid, the interior at every pixel of the row first (the vectorized loop
+    // beats one column in `step` by hand), then every `step`-th of it.
+    let mut full_row = vec![0.0; if step == 1 { 0 } else { width }];
     for (row, out) in image.chunks_exact(width).zip(across.chunks_exact_mut(w)) {
-        if step == 1 && !interior.is_empty() {
-            let first = interior.start - radius;
-            let n = interior.len();
+        if !interior.is_empty() {
+            let (first, last) = (interior.start * step, (interior.end - 1) * step);
+            let target = if step == 1 {
+                &mut out[first..=last]
+            } else {
+                full_row[first..=last].fill(0.0);
+                &mut full_row[first..=last]
+            };
+            let n = last - first + 1;
             for (k, weight) in kernel.iter().enumerate() {
-                let taps = &row[first + k..first + k + n];
-                for (value, v) in out[interior.clone()].iter_mut().zip(taps) {
+                let taps = &row[first - radius + k..first - radius + k + n];
+                for (value, v) in target.iter_mut().zip(taps) {
                     *value += weight * v;
                 }
             }
-        } else {
-            for column in interior.clone() {
-                let x = column * step;
-                let mut sum = 0.0;
-                for (weight, v) in kernel.iter().zip(&row[x - radius..=x + radius]) {
-                    sum += weight * v;
+            if step > 1 {
+                for column in interior.clone() {
+                    out[column] = full_row[column * step];
                 }
-                out[column] = sum;
             }
         }
         for column in (0..interior.start).chain(interior.end..w) {
