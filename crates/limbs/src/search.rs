@@ -422,8 +422,9 @@ pub fn locate(
     } = gradients;
     let bars: Vec<&[Station]> = predicted.iter().map(|b| b.stations.as_slice()).collect();
     // 1. The whole photo: 6 px and 1° over the range on the coarse gradient, every 12th
-    //    station; 3 px and 0.5° around the best maxima on the broad one; 1 px and 0.25°
-    //    around the best on the fine one.
+    //    station; 3 px and 0.5° around the best maxima on the broad one, every 6th; 1 px and
+    //    0.25° around the best on the fine one, every 6th (every 3rd found the same bars on
+    //    nine renders: stage 2 places each leg again).
     let total = |g: &Gradient, m: &Move, step: usize| -> f64 {
         bars.iter().map(|s| g.moved_score(s, m, step)).sum()
     };
@@ -484,7 +485,7 @@ pub fn locate(
                     shift: coarse_best.shift + Vector2::new(i as f64, k as f64),
                     ..coarse_best
                 };
-                let score = total(fine, &m, 3);
+                let score = total(fine, &m, 6);
                 if score > best.0 {
                     best = (score, m);
                 }
@@ -494,10 +495,11 @@ pub fn locate(
     let global = best.1;
     let mut placed: Vec<Vec<Station>> = bars.iter().map(|s| moved(s, &global)).collect();
 
-    // 2. Each leg, both bars together: 6 px and 1° over the range on the coarse gradient (the
-    //    bars' width not varied); 3 px and 0.5° around the best maxima on the broad one, the
-    //    width too; then, on the fine gradient,
-    //    the leg's rotation and width with each bar's own offset.
+    // 2. Each leg, both bars together: 6 px and 1° over the range on the coarse gradient,
+    //    every 12th station, as the whole photo's (every 6th found the same bars on nine
+    //    renders; the bars' width not varied); 3 px and 0.5° around the best maxima on the
+    //    broad one, the width too, every 3rd; then, on the fine gradient, the leg's rotation
+    //    and width with each bar's own offset, every 4th.
     for leg in 0..4 {
         let members: Vec<usize> = (0..predicted.len())
             .filter(|&b| predicted[b].leg == leg && !placed[b].is_empty())
@@ -533,7 +535,7 @@ pub fn locate(
             width: 1.0,
         };
         let mut best = (f64::NEG_INFINITY, LegMove::identity());
-        let scores = grid_scores(shape, |c| leg_score(coarse, &at(c), 6));
+        let scores = grid_scores(shape, |c| leg_score(coarse, &at(c), 12));
         for c in grid_maxima(shape, &scores, CANDIDATES) {
             let start = at(c);
             for dr in [-0.5, 0.0, 0.5] {
