@@ -298,25 +298,28 @@ impl Sliver {
 }
 
 /// `∫_{a}^{b} ξ φ((t − ξ)/s)/s dξ` and its slopes in `t` and `s`, given the normal at
-/// `(a − t)/s` and `(b − t)/s`.
-fn blurred_linear(t: f64, s: f64, [a, b]: [f64; 2], [na, nb]: [Normal; 2]) -> [f64; 3] {
+/// `(a − t)/s` and `(b − t)/s` (and `1/s`).
+fn blurred_linear(t: f64, s: f64, inv_s: f64, [a, b]: [f64; 2], [na, nb]: [Normal; 2]) -> [f64; 3] {
     let (za, zb) = (na.z, nb.z);
     let (pa, pb) = (na.pdf, nb.pdf);
     let mass = nb.cdf - na.cdf;
     [
         t * mass + s * (pa - pb),
-        mass + (a * pa - b * pb) / s,
-        pa * (1.0 + za * a / s) - pb * (1.0 + zb * b / s),
+        mass + (a * pa - b * pb) * inv_s,
+        pa * (1.0 + za * a * inv_s) - pb * (1.0 + zb * b * inv_s),
     ]
 }
 
 /// What the basis functions of one parameter point `p = (c, w, σ, θ)` share across the
-/// samples: `s = σ/w`, the light's sine and cosine, the table column and the sliver's rule.
+/// samples: `s = σ/w`, the reciprocals of `w`, `σ` and `s` (a division in the samples' loop
+/// costs as much as a dozen multiplications), the light's sine and cosine, the table column and
+/// the sliver's quadrature.
 struct Shape {
     c: f64,
-    w: f64,
-    sigma: f64,
     s: f64,
+    inv_w: f64,
+    inv_sigma: f64,
+    inv_s: f64,
     sin: f64,
     cos: f64,
     theta: f64,
@@ -331,9 +334,10 @@ impl Shape {
         let (sin, cos) = theta.sin_cos();
         Shape {
             c,
-            w,
-            sigma,
             s,
+            inv_w: 1.0 / w,
+            inv_sigma: 1.0 / sigma,
+            inv_s: 1.0 / s,
             sin,
             cos,
             theta,
@@ -349,20 +353,24 @@ impl Shape {
     /// `d[k][j] = ∂ basis_j / ∂ p_k` for `p = (c, w, σ, θ)`.
     fn basis(&self, x: f64) -> ([f64; 4], [[f64; 4]; 4]) {
         let Shape {
-            w,
-            sigma,
             s,
+            inv_w,
+            inv_sigma,
+            inv_s,
             sin,
             cos,
             ..
         } = *self;
-        let t = (x - self.c) / w;
+        let t = (x - self.c) * inv_w;
         // The limbs at ξ = ∓1: z = (−1 − t)/s = (c − w − x)/σ on the left, (t − 1)/s on the
         // right.
-        let (n_left, n_right) = (Normal::at((-1.0 - t) / s), Normal::at((t - 1.0) / s));
+        let (n_left, n_right) = (
+            Normal::at((-1.0 - t) * inv_s),
+            Normal::at((t - 1.0) * inv_s),
+        );
         let (left, right) = (n_left.cdf, n_right.cdf);
         let inside = 1.0 - left - right;
-        let (p_left, p_right) = (n_left.pdf / sigma, n_right.pdf / sigma);
+        let (p_left, p_right) = (n_left.pdf * inv_sigma, n_right.pdf * inv_sigma);
         let d_left = [p_left, -p_left, -p_left * n_left.z, 0.0];
         let d_right = [-p_right, -p_right, -p_right * n_right.z, 0.0];
         let table = table_value(t, &self.column);
@@ -371,17 +379,17 @@ impl Shape {
         let (linear, root) = if self.theta >= 0.0 {
             // Lit over [−cos θ, 1].
             let cut = self.sliver.at(t);
-            let ends = [Normal::at((-cos - t) / s), n_right.mirrored()];
+            let ends = [Normal::at((-cos - t) * inv_s), n_right.mirrored()];
             (
-                blurred_linear(t, s, [-cos, 1.0], ends),
+                blurred_linear(t, s, inv_s, [-cos, 1.0], ends),
                 [0, 1, 2].map(|k| table[k] - cut[k]),
             )
         } else {
             // Lit over [−1, cos θ]: the mirror image.
             let cut = self.sliver.at(-t);
-            let ends = [n_left, Normal::at((cos - t) / s)];
+            let ends = [n_left, Normal::at((cos - t) * inv_s)];
             (
-                blurred_linear(t, s, [-1.0, cos], ends),
+                blurred_linear(t, s, inv_s, [-1.0, cos], ends),
                 [table[0] - cut[0], table[1] + cut[1], table[2] - cut[2]],
             )
         };
@@ -393,7 +401,12 @@ impl Shape {
         // The lit limit moves with θ where the integrand is zero: only the integrand's
         // derivative.
         let l_theta = cos * linear[0] - sin * root[0];
-        let d_lambert = [-l_t / w, -(t * l_t + s * l_s) / w, l_s / w, l_theta];
+        let d_lambert = [
+            -l_t * inv_w,
+            -(t * l_t + s * l_s) * inv_w,
+            l_s * inv_w,
+            l_theta,
+        ];
         let d =
             std::array::from_fn(|k| [d_left[k], d_right[k], -d_left[k] - d_right[k], d_lambert[k]]);
         ([left, right, inside, lambert], d)
