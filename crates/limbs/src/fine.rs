@@ -77,6 +77,9 @@ pub struct StationFit {
     pub shape: Option<(f64, f64)>,
     /// The start of the half-width, as a multiple of the searched one.
     pub width_start: f64,
+    /// Where `(σ, θ)` are fitted, the one start to fit them from, or `None` for three light
+    /// angles from 1 px of blur.
+    pub warm: Option<(f64, f64)>,
     /// The other bar of the parallelogram where it runs beside this one (often a few px
     /// away, over the whole bar).
     pub partner: Option<Partner>,
@@ -92,6 +95,7 @@ impl Default for StationFit {
         StationFit {
             shape: None,
             width_start: 1.0,
+            warm: None,
             partner: None,
             fit_partner: true,
             blur_px: 1.0,
@@ -135,6 +139,7 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
     let StationFit {
         shape,
         width_start,
+        warm,
         partner,
         fit_partner,
         blur_px,
@@ -183,9 +188,9 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
     // angle has local minima), keeping the best; with one, hold it and fit the limbs only;
     // but beside a partner, fit them from it: the bar's were found beside the partner as the
     // search placed it, and they shift the limb between the two by up to 0.1 px (seed 31).
-    let starts: &[(f64, f64)] = match &shape {
-        Some(held) => std::slice::from_ref(held),
-        None => &[(1.0, -0.5), (1.0, 0.0), (1.0, 0.5)],
+    let starts: &[(f64, f64)] = match (&shape, &warm) {
+        (Some(held), _) | (None, Some(held)) => std::slice::from_ref(held),
+        (None, None) => &[(1.0, -0.5), (1.0, 0.0), (1.0, 0.5)],
     };
     let fit_shape = shape.is_none() || samples.other.is_some();
     let f = starts

@@ -360,29 +360,70 @@ pub fn measure_photo(
             }
         })
         .collect();
-    // `partner_ratio`: fit a partner too close for half the floor beside the bar, its
-    // searched width taken that many times (else such a station is crowded).
-    let first_pass =
-        |clear: &[(usize, &Station, Option<Beside>)], blur_px: f64, partner_ratio: Option<f64>| {
-            clear
-                .iter()
-                .filter(|(k, _, _)| k % 5 == 0)
-                .filter_map(|(k, s, beside)| {
-                    let how = StationFit {
-                        partner: beside.map(|b| b.partner(partner_ratio.unwrap_or(1.0))),
-                        fit_partner: partner_ratio.is_some(),
-                        blur_px,
-                        ..StationFit::default()
-                    };
-                    limb_pair(&photo, s, &how).ok().map(|p| {
-                        let ratio = (p.points[1] - p.points[0]).norm() / (2.0 * s.half_width);
-                        (*k, p.sigma, p.theta, ratio)
-                    })
-                })
-                .collect::<Vec<_>>()
-        };
     // The median ratio of fitted to searched width over first-pass fits.
     let width_ratio = |fits: &[(usize, f64, f64, f64)]| median(fits.iter().map(|f| f.3).collect());
+    // `partner_ratio`: fit a partner too close for half the floor beside the bar, its
+    // searched width taken that many times (else such a station is crowded). The stations at
+    // every 20th scout from 1 px of blur, the searched width and three light angles (the
+    // angle has local minima); when three or more scouts gave a fit, the others start once,
+    // from the scouts' median blur, light angle and width ratio, and again from the three
+    // only where their fit ends more than 0.3 rad or 30 % of blur from that start. (Three
+    // starts at every station were two thirds of the profile fits' time; from two scouts,
+    // one of them a fit gone wrong, seed 31's legs/0007.png leg 3 took its blur and angle
+    // and its depth RMS went 1.4 → 8.2 mm.)
+    let first_pass =
+        |clear: &[(usize, &Station, Option<Beside>)], blur_px: f64, partner_ratio: Option<f64>| {
+            let fit_at = |(k, s, beside): &(usize, &Station, Option<Beside>),
+                          warm: Option<(f64, f64)>,
+                          width_start: f64| {
+                let how = StationFit {
+                    partner: beside.map(|b| b.partner(partner_ratio.unwrap_or(1.0))),
+                    fit_partner: partner_ratio.is_some(),
+                    blur_px,
+                    warm,
+                    width_start,
+                    ..StationFit::default()
+                };
+                limb_pair(&photo, s, &how).ok().map(|p| {
+                    let ratio = (p.points[1] - p.points[0]).norm() / (2.0 * s.half_width);
+                    (*k, p.sigma, p.theta, ratio)
+                })
+            };
+            let scouts: Vec<_> = clear
+                .iter()
+                .filter(|(k, _, _)| k % 20 == 0)
+                .filter_map(|c| fit_at(c, None, 1.0))
+                .collect();
+            let (warm, width_start) = if scouts.len() >= 3 {
+                (
+                    Some((
+                        median(scouts.iter().map(|f| f.1).collect()),
+                        median(scouts.iter().map(|f| f.2).collect()),
+                    )),
+                    width_ratio(&scouts),
+                )
+            } else {
+                (None, 1.0)
+            };
+            let mut fits: Vec<_> = clear
+                .iter()
+                .filter(|(k, _, _)| k % 5 == 0 && k % 20 != 0)
+                .filter_map(|c| {
+                    let Some((sigma, theta)) = warm else {
+                        return fit_at(c, None, 1.0);
+                    };
+                    match fit_at(c, warm, width_start) {
+                        Some(f) if (f.2 - theta).abs() < 0.3 && (f.1 / sigma - 1.0).abs() < 0.3 => {
+                            Some(f)
+                        }
+                        _ => fit_at(c, None, 1.0),
+                    }
+                })
+                .chain(scouts)
+                .collect();
+            fits.sort_by_key(|f| f.0);
+            fits
+        };
     let mut firsts: Vec<_> = clears.iter().map(|c| first_pass(c, 1.0, None)).collect();
     // A bar whose every station is close beside the other (the parallelogram seen nearly
     // edge-on) gets a second chance with the photo's blur, the median of the other bars',
