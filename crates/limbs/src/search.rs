@@ -498,7 +498,8 @@ pub fn locate(
     // 2. Each leg, both bars together: 6 px and 1° over the range on the coarse gradient,
     //    every 12th station, as the whole photo's (every 6th found the same bars on nine
     //    renders; the bars' width not varied); 3 px and 0.5° around the best maxima on the
-    //    broad one, the width too, every 3rd; then, on the fine gradient, the leg's rotation
+    //    broad one, the width too, every 6th (every 3rd found two bars fewer on seed 31's
+    //    22 photos and the same elsewhere); then, on the fine gradient, the leg's rotation
     //    and width with each bar's own offset, every 4th.
     for leg in 0..4 {
         let members: Vec<usize> = (0..predicted.len())
@@ -548,7 +549,7 @@ pub fn locate(
                                 spacing,
                                 width,
                             };
-                            let score = leg_score(broad, &p, 3);
+                            let score = leg_score(broad, &p, 6);
                             if score > best.0 {
                                 best = (score, p);
                             }
