@@ -186,8 +186,9 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
         other,
         ..samples_at(photo, s, limb, margins)
     };
-    // Without a shape, fit the blur and the light angle too, from three light angles (the
-    // angle has local minima), keeping the best; with one, hold it and fit the limbs only;
+    // Without a shape, fit the blur and the light angle too, from the warm start or else three
+    // light angles (the angle has local minima), keeping the best; with one, hold it and fit
+    // the limbs only;
     // but beside a partner, fit them from it: the bar's were found beside the partner as the
     // search placed it, and they shift the limb between the two by up to 0.1 px (seed 31).
     let starts: &[(f64, f64)] = match (&shape, &warm) {
