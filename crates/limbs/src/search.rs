@@ -500,7 +500,9 @@ pub fn locate(
     //    renders; the bars' width not varied); 3 px and 0.5° around the best maxima on the
     //    broad one, the width too, every 6th (every 3rd found two bars fewer on seed 31's
     //    22 photos and the same elsewhere); then, on the fine gradient, the leg's rotation
-    //    and width with each bar's own offset, every 4th.
+    //    and width with each bar's own offset, every 4th (the offsets over ±8 px at the
+    //    searched width, the other widths within 2 px of the best: the same placements on
+    //    nine renders as the full grid, in 52 scores a rotation instead of 119).
     for leg in 0..4 {
         let members: Vec<usize> = (0..predicted.len())
             .filter(|&b| predicted[b].leg == leg && !placed[b].is_empty())
@@ -573,12 +575,32 @@ pub fn locate(
             .collect();
         let mut best = (f64::NEG_INFINITY, Vec::new());
         for r in -4..=4 {
+            // Each bar's best offset at the searched width first; the other widths only
+            // within 2 px of it.
+            let centre_offsets: Vec<i32> = started
+                .iter()
+                .map(|stations| {
+                    let score = |o: i32| {
+                        let m = Move {
+                            pivot,
+                            angle: (r as f64 * 0.25).to_radians(),
+                            shift: normal * o as f64,
+                            ..Move::identity()
+                        };
+                        fine.moved_score(stations, &m, 4)
+                    };
+                    (-8..=8)
+                        .map(|o| (score(o), o))
+                        .max_by(|a, b| a.0.total_cmp(&b.0))
+                        .map_or(0, |(_, o)| o)
+                })
+                .collect();
             for width in [0.7, 0.8, 0.9, 1.0, 1.1, 1.22, 1.35] {
                 let mut total = 0.0;
                 let mut moves = Vec::with_capacity(started.len());
-                for stations in &started {
+                for (stations, &o0) in started.iter().zip(&centre_offsets) {
                     let mut bar_best = (f64::NEG_INFINITY, Move::identity());
-                    for o in -8..=8 {
+                    for o in (o0 - 2).max(-8)..=(o0 + 2).min(8) {
                         let m = Move {
                             pivot,
                             angle: (r as f64 * 0.25).to_radians(),
