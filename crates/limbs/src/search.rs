@@ -627,7 +627,8 @@ pub fn locate(
     }
 
     // 3. Each bar on its own: ±1° at 0.25°, ±3 px at 0.75 px and the width ±15 % at 5 % on
-    //    every 4th station, then 0.1° and 0.25 px around the best on all.
+    //    every 4th station (the offsets at the searched width, the widths within one offset
+    //    step of the best), then 0.1° and 0.25 px around the best on all.
     for stations in placed.iter_mut() {
         if stations.is_empty() {
             continue;
@@ -647,7 +648,16 @@ pub fn locate(
         };
         let mut best = (f64::NEG_INFINITY, (0.0, 0.0, 1.0));
         for r in -4..=4 {
-            for o in -4..=4 {
+            // The offsets at the searched width first; the other widths within one offset
+            // step of the best.
+            let o0 = (-4..=4)
+                .map(|o| {
+                    let m = bar(r as f64 * 0.25, o as f64 * 0.75, 1.0);
+                    (fine.moved_score(stations, &m, 4), o)
+                })
+                .max_by(|a, b| a.0.total_cmp(&b.0))
+                .map_or(0, |(_, o)| o);
+            for o in (o0 - 1).max(-4)..=(o0 + 1).min(4) {
                 for w in -3..=3 {
                     let p = (r as f64 * 0.25, o as f64 * 0.75, 1.0 + w as f64 * 0.05);
                     let score = fine.moved_score(stations, &bar(p.0, p.1, p.2), 4);
