@@ -405,6 +405,14 @@ fn grid_point<const D: usize>(shape: [usize; D], mut i: usize) -> [usize; D] {
     c
 }
 
+/// The offset of `offsets` that `score` ranks highest (the last of equal ones), 0 for none.
+fn best_offset(offsets: std::ops::RangeInclusive<i32>, score: impl Fn(i32) -> f64) -> i32 {
+    offsets
+        .map(|o| (score(o), o))
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map_or(0, |(_, o)| o)
+}
+
 /// Local maxima of the wide stages looked at again.
 const CANDIDATES: usize = 8;
 
@@ -575,24 +583,19 @@ pub fn locate(
             .collect();
         let mut best = (f64::NEG_INFINITY, Vec::new());
         for r in -4..=4 {
+            let turned = |o: i32, width: f64| Move {
+                pivot,
+                angle: (r as f64 * 0.25).to_radians(),
+                shift: normal * o as f64,
+                width,
+                ..Move::identity()
+            };
             // Each bar's best offset at the searched width first; the other widths only
             // within 2 px of it.
             let centre_offsets: Vec<i32> = started
                 .iter()
                 .map(|stations| {
-                    let score = |o: i32| {
-                        let m = Move {
-                            pivot,
-                            angle: (r as f64 * 0.25).to_radians(),
-                            shift: normal * o as f64,
-                            ..Move::identity()
-                        };
-                        fine.moved_score(stations, &m, 4)
-                    };
-                    (-8..=8)
-                        .map(|o| (score(o), o))
-                        .max_by(|a, b| a.0.total_cmp(&b.0))
-                        .map_or(0, |(_, o)| o)
+                    best_offset(-8..=8, |o| fine.moved_score(stations, &turned(o, 1.0), 4))
                 })
                 .collect();
             for width in [0.7, 0.8, 0.9, 1.0, 1.1, 1.22, 1.35] {
@@ -601,13 +604,7 @@ pub fn locate(
                 for (stations, &o0) in started.iter().zip(&centre_offsets) {
                     let mut bar_best = (f64::NEG_INFINITY, Move::identity());
                     for o in (o0 - 2).max(-8)..=(o0 + 2).min(8) {
-                        let m = Move {
-                            pivot,
-                            angle: (r as f64 * 0.25).to_radians(),
-                            shift: normal * o as f64,
-                            width,
-                            ..Move::identity()
-                        };
+                        let m = turned(o, width);
                         let score = fine.moved_score(stations, &m, 4);
                         if score > bar_best.0 {
                             bar_best = (score, m);
@@ -650,13 +647,9 @@ pub fn locate(
         for r in -4..=4 {
             // The offsets at the searched width first; the other widths within one offset
             // step of the best.
-            let o0 = (-4..=4)
-                .map(|o| {
-                    let m = bar(r as f64 * 0.25, o as f64 * 0.75, 1.0);
-                    (fine.moved_score(stations, &m, 4), o)
-                })
-                .max_by(|a, b| a.0.total_cmp(&b.0))
-                .map_or(0, |(_, o)| o);
+            let o0 = best_offset(-4..=4, |o| {
+                fine.moved_score(stations, &bar(r as f64 * 0.25, o as f64 * 0.75, 1.0), 4)
+            });
             for o in (o0 - 1).max(-4)..=(o0 + 1).min(4) {
                 for w in -3..=3 {
                     let p = (r as f64 * 0.25, o as f64 * 0.75, 1.0 + w as f64 * 0.05);
