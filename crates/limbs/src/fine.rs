@@ -150,10 +150,12 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
     // At least 2.5 σ + 0.5 px of the floor's half in the first pass (the blur not known:
     // `blur_px` taken), 2 σ once the blur is known. From a warm start, the margin of a blur
     // 30 % above the start's (the most its fit may end at and keep it).
-    let (margin, shortest) = match (shape, warm) {
-        (Some((sigma, _)), _) => (margin_px(sigma), 2.0 * sigma),
-        (None, Some((sigma, _))) => (margin_px(1.3 * sigma), 2.5 * blur_px + 0.5),
-        (None, None) => (FIRST_MARGIN_PX, 2.5 * blur_px + 0.5),
+    let (margin, shortest) = match shape {
+        Some((sigma, _)) => (margin_px(sigma), 2.0 * sigma),
+        None => (
+            warm.map_or(FIRST_MARGIN_PX, |(sigma, _)| margin_px(1.3 * sigma)),
+            2.5 * blur_px + 0.5,
+        ),
     };
     let mut margins = [margin; 2];
     let mut other = None;
