@@ -11,6 +11,12 @@ use crate::profile::{fit, OtherBar, Samples};
 /// blur not yet known).
 const FIRST_MARGIN_PX: f64 = 6.0;
 
+/// Width of the bins across the bar the profile's pixels are gathered in, px: the profile
+/// fits' time 50–53 → 33–39 ms per photo on the sample, depth RMS 1 % above the pixels' own
+/// over seven renders (−2 to +5 % each); 0.5 px bins took 23–32 ms but cost 3–12 % of depth
+/// RMS (seed 31's 22 photos 1.39 → 1.57 mm).
+const BIN_PX: f64 = 0.25;
+
 /// The margin beyond the expected limbs once the bar's blur `sigma` is known: the blurred
 /// edge's whole tail and half a pixel, no more (the background is taken constant on each
 /// side; on a textured floor, every pixel farther out adds texture to the limbs).
@@ -55,19 +61,18 @@ fn samples_at(photo: &Photo, s: &Station, limb_px: f64, margins_px: [f64; 2]) ->
         (s.centre.y - extent).floor().max(0.0) as usize,
         ((s.centre.y + extent).ceil() as usize).min(photo.height - 1),
     );
-    let mut samples = Samples::default();
+    let mut pixels = Vec::with_capacity((x1 + 1 - x0) * (y1 + 1 - y0));
     for y in y0..=y1 {
         for x in x0..=x1 {
             let d = Vector2::new(x as f64, y as f64) - s.centre;
             let a = d.dot(&along);
             let across = d.dot(&s.normal);
             if a.abs() <= half_length && -reach[0] <= across && across <= reach[1] {
-                samples.x.push(across);
-                samples.value.push(photo.pixels[y * photo.width + x] as f64);
+                pixels.push((across, photo.pixels[y * photo.width + x] as f64));
             }
         }
     }
-    samples
+    Samples::binned(&pixels, BIN_PX)
 }
 
 /// How one station is fitted.
@@ -184,10 +189,7 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
     {
         return Err(StationReject::NearImageBorder);
     }
-    let samples = Samples {
-        other,
-        ..samples_at(photo, s, limb, margins)
-    };
+    let samples = samples_at(photo, s, limb, margins).beside(other);
     // Without a shape, fit the blur and the light angle too, from the warm start or else three
     // light angles (the angle has local minima), keeping the best; with one, hold it and fit
     // the limbs only;

@@ -443,13 +443,75 @@ fn basis(x: f64, c: f64, w: f64, sigma: f64, theta: f64) -> ([f64; 4], [[f64; 4]
     Shape::new(&SVector::<f64, 4>::new(c, w, sigma, theta)).basis(x)
 }
 
-/// One profile's samples: signed position across the bar (px) and grey level; and the other
-/// bar of the parallelogram where it lies within them.
+/// One profile's samples: the pixels' signed positions across the bar (px) and grey levels,
+/// gathered in bins (see [`Samples::binned`]); and the other bar of the parallelogram where
+/// it lies within them.
 #[derive(Clone, Debug, Default)]
 pub struct Samples {
-    pub x: Vec<f64>,
-    pub value: Vec<f64>,
+    /// Per bin: the mean position and grey level of its pixels, the square root of their
+    /// count (the bin's weight in the least squares) and the variance of their positions.
+    /// (The grey levels' scatter within a bin is left out: most of it is the profile's own
+    /// slope across the bin. The fit's noise level is the bins' weighted residuals over
+    /// their degrees of freedom.)
+    x: Vec<f64>,
+    value: Vec<f64>,
+    root_count: Vec<f64>,
+    spread: Vec<f64>,
     pub other: Option<OtherBar>,
+}
+
+impl Samples {
+    /// The pixels `(position across the bar, grey level)` in bins `bin_px` wide across the
+    /// bar (each pixel its own sample for `bin_px ≤ 0`).
+    ///
+    /// A station's pixels lie a few px along the bar at many positions across it, so that
+    /// 0.25-px bins hold 30 % fewer samples than pixels. The mean of a blurred profile `f`
+    /// over a bin is `f(x̄) + ½ v f''(x̄)` to second order (`v` the variance of the
+    /// positions in it), and for a Gaussian blur `½ f'' = ∂f/∂(σ²)`: the bin sees the profile
+    /// blurred by `σ² + v`, and its basis row is corrected by `(v / 2σ) ∂/∂σ` (without it a
+    /// bin's extra blur goes into the fitted σ, unevenly over the bins).
+    pub fn binned(pixels: &[(f64, f64)], bin_px: f64) -> Samples {
+        let mut samples = Samples::default();
+        if bin_px <= 0.0 {
+            for &(x, value) in pixels {
+                samples.push(x, value, 1.0, 0.0);
+            }
+            return samples;
+        }
+        let low = pixels.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
+        let high = pixels.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
+        if !(high >= low) {
+            return samples; // no pixels, or a position not a number
+        }
+        let bins = ((high - low) / bin_px) as usize + 1;
+        // Count, Σx, Σx², Σy per bin.
+        let mut sums = vec![[0.0; 4]; bins];
+        for &(x, y) in pixels {
+            let sum = &mut sums[(((x - low) / bin_px) as usize).min(bins - 1)];
+            for (total, term) in sum.iter_mut().zip([1.0, x, x * x, y]) {
+                *total += term;
+            }
+        }
+        for [n, sx, sxx, sy] in sums {
+            if n > 0.0 {
+                let x = sx / n;
+                samples.push(x, sy / n, n.sqrt(), (sxx / n - x * x).max(0.0));
+            }
+        }
+        samples
+    }
+
+    fn push(&mut self, x: f64, value: f64, root_count: f64, spread: f64) {
+        self.x.push(x);
+        self.value.push(value);
+        self.root_count.push(root_count);
+        self.spread.push(spread);
+    }
+
+    /// With the other bar beside it.
+    pub fn beside(self, other: Option<OtherBar>) -> Samples {
+        Samples { other, ..self }
+    }
 }
 
 /// Another bar beside the fitted one, held: its centre (signed, px, on the samples' axis),
@@ -487,6 +549,7 @@ pub struct ProfileFit {
 /// amplitudes, and what the residuals' Jacobian is formed from (the basis rows, their slopes
 /// and the factor of `N = AᵀA`); the Jacobian itself only for a point the descent keeps.
 struct Projection {
+    /// Per bin, weighted by the root of its count.
     residual: Vec<f64>,
     amplitudes: SVector<f64, 4>,
     rows: Vec<SVector<f64, 4>>,
@@ -554,13 +617,21 @@ fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<Projection> {
             p[3] + o.ray_turn,
         ))
     });
-    for (&x, &y) in samples.x.iter().zip(&samples.value) {
-        let (row, d) = basis_beside(&shape, other.as_ref(), x);
+    // Each bin's row weighted by the root of its count, its extra blur (its positions'
+    // spread) added to first order; the slopes of that small term (second derivatives of the
+    // basis) left out of the Jacobian.
+    for i in 0..n {
+        let (mut row, d) = basis_beside(&shape, other.as_ref(), samples.x[i]);
+        let extra = 0.5 * samples.spread[i] * shape.inv_sigma;
+        let weight = samples.root_count[i];
+        for (value, slope) in row.iter_mut().zip(d[2]) {
+            *value = (*value + extra * slope) * weight;
+        }
         let v = SVector::<f64, 4>::from(row);
         normal += v * v.transpose();
-        rhs += v * y;
+        rhs += v * (samples.value[i] * weight);
         rows.push(v);
-        slopes.push(d);
+        slopes.push(d.map(|slope| slope.map(|e| e * weight)));
     }
     // Small ridge: keeps the amplitudes defined when a basis function is nearly absent.
     for k in 0..4 {
@@ -570,8 +641,8 @@ fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<Projection> {
     let amplitudes = solver.solve(&rhs);
     let residual: Vec<f64> = rows
         .iter()
-        .zip(&samples.value)
-        .map(|(v, y)| y - v.dot(&amplitudes))
+        .zip(samples.value.iter().zip(&samples.root_count))
+        .map(|(v, (y, weight))| y * weight - v.dot(&amplitudes))
         .collect();
     Some(Projection {
         residual,
@@ -782,6 +853,55 @@ mod tests {
     }
 
     #[test]
+    fn binned_pixels_fit_as_the_pixels_do() {
+        // The pixels of a bar slanted 0.3 rad over a station 5 px long.
+        let (c, w, psf, theta) = (0.23, 4.6, 0.6, 0.4);
+        let normal = (0.3f64.cos(), 0.3f64.sin());
+        let mut pixels = Vec::new();
+        for y in -8..=8 {
+            for x in -12..=12 {
+                let (x, y) = (x as f64 + 0.1, y as f64 - 0.2);
+                let (across, along) = (x * normal.0 + y * normal.1, y * normal.0 - x * normal.1);
+                if along.abs() <= 2.5 && across.abs() <= 10.0 {
+                    pixels.push((across, brute_force(c, w, psf, theta, &[across])[0]));
+                }
+            }
+        }
+        let fitted = |bin_px: f64| {
+            let samples = Samples::binned(&pixels, bin_px);
+            let f = fit(&samples, c + 0.4, w * 0.9, 1.0, theta, true).unwrap();
+            (samples.x.len(), f)
+        };
+        let (n, exact) = fitted(0.0);
+        // Without the bins' extra blur: limbs 0.0027 and 0.022 px off, σ 0.08 % and 2 % high.
+        for (bin_px, limb_px) in [(0.25, 0.001), (0.5, 0.003)] {
+            let (bins, f) = fitted(bin_px);
+            assert!(bins < n, "{bins} bins of {n} pixels");
+            for sign in [-1.0, 1.0] {
+                let moved =
+                    (f.centre + sign * f.half_width) - (exact.centre + sign * exact.half_width);
+                assert!(
+                    moved.abs() < limb_px,
+                    "{bin_px}-px bins: a limb {moved:.4} px off"
+                );
+            }
+            assert!(
+                (f.sigma / exact.sigma - 1.0).abs() < 2e-4,
+                "{bin_px}-px bins: σ {} against {}",
+                f.sigma,
+                exact.sigma
+            );
+            // The residuals' level is the pixels' (the brute-force rendering against the model).
+            assert!(
+                f.rms < 2.0 * exact.rms,
+                "rms {} against {}",
+                f.rms,
+                exact.rms
+            );
+        }
+    }
+
+    #[test]
     fn the_fit_finds_the_silhouette_not_the_gradient_peak() {
         for (c, w, psf, theta) in [
             (0.3, 4.0, 0.7, 0.0),
@@ -789,14 +909,14 @@ mod tests {
             (0.11, 3.1, 0.5, -0.4),
         ] {
             let xs: Vec<f64> = (-12..=12).map(|k| k as f64).collect();
-            let mut samples = Samples::default();
+            let mut pixels = Vec::new();
             // Several phases, as pixels of a slanted bar give.
             for phase in [0.0, 0.25, 0.5, 0.75] {
                 let shifted: Vec<f64> = xs.iter().map(|x| x + phase).collect();
                 let values = brute_force(c, w, psf, theta, &shifted);
-                samples.x.extend(&shifted);
-                samples.value.extend(values);
+                pixels.extend(shifted.into_iter().zip(values));
             }
+            let samples = Samples::binned(&pixels, 0.0);
             // From a start off in centre and width and with the light angle unknown: the
             // three light angles `limb_pair` starts from, the lowest residual kept. (One start
             // near the truth's angle is not enough: the dark limb of case 3, 10 grey levels
@@ -928,10 +1048,7 @@ mod derivative_tests {
     fn jacobian_matches_slope(other: Option<OtherBar>) {
         let xs: Vec<f64> = (0..60).map(|i| -9.0 + i as f64 * 0.3).collect();
         let truth = SVector::<f64, 4>::new(0.2, 4.0, 0.9, 0.3);
-        let mut samples = Samples {
-            other,
-            ..Samples::default()
-        };
+        let mut pixels = Vec::new();
         for (i, &x) in xs.iter().enumerate() {
             let (row, _) = basis(x, truth[0], truth[1], truth[2], truth[3]);
             // Backgrounds 40 and 60, ambient 50, Lambert 150, and a deterministic ripple so
@@ -941,9 +1058,9 @@ mod derivative_tests {
                 + 50.0 * row[2]
                 + 150.0 * row[3]
                 + 3.0 * (i as f64 * 1.7).sin();
-            samples.x.push(x);
-            samples.value.push(value);
+            pixels.push((x, value));
         }
+        let samples = Samples::binned(&pixels, 0.0).beside(other);
         let p = SVector::<f64, 4>::new(0.3517, 3.8123, 1.05, 0.2);
         let at = project(&samples, &p).unwrap().jacobian(4);
         for k in 0..4 {
