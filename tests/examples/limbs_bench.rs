@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use legcal_dataset::{legs_csv, CameraFile, I4Config};
-use legcal_limbs::{measure_photo, Prior, SearchRange};
+use legcal_limbs::{measure_photo_in, Prior, SearchRange, Workspace};
 use rayon::prelude::*;
 
 fn main() {
@@ -63,8 +63,8 @@ fn main() {
     } else {
         rows.par_iter()
             .zip(&photos)
-            .map(|(r, p)| {
-                measure_photo(p, &camera, &prior, &r.q, &SearchRange::default())
+            .map_init(Workspace::default, |workspace, (r, p)| {
+                measure_photo_in(workspace, p, &camera, &prior, &r.q, &SearchRange::default())
                     .map(|m| m.bars.len())
                     .unwrap_or(0)
             })
@@ -75,10 +75,14 @@ fn main() {
     // The parts, one photo after another on one core: the gradients, the search, the rest
     // (edge profiles, limb lines, axes).
     let (mut gradients, mut search, mut whole) = (0.0, 0.0, 0.0);
+    let (mut pyramid, mut workspace) = (
+        legcal_limbs::search::Gradients::default(),
+        Workspace::default(),
+    );
     for &i in &sample {
         let (w, h) = (camera.width as usize, camera.height as usize);
         let started = Instant::now();
-        let pyramid = legcal_limbs::search::Gradients::new(&photos[i], w, h);
+        pyramid.update(&photos[i], w, h);
         gradients += started.elapsed().as_secs_f64();
         let Ok(predicted) = legcal_limbs::predict::predict(&camera, &prior, &rows[i].q) else {
             continue;
@@ -88,7 +92,8 @@ fn main() {
         let _ = legcal_limbs::search::locate(&pyramid, &predicted, &SearchRange::default(), centre);
         search += started.elapsed().as_secs_f64();
         let started = Instant::now();
-        let _ = measure_photo(
+        let _ = measure_photo_in(
+            &mut workspace,
             &photos[i],
             &camera,
             &prior,

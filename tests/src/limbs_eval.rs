@@ -6,7 +6,7 @@ use std::path::Path;
 
 use legcal_dataset::{legs_csv, BarObservation, I4Config};
 use legcal_lens::Camera;
-use legcal_limbs::{measure_photo, PhotoMeasurement, Prior, SearchRange};
+use legcal_limbs::{measure_photo_in, PhotoMeasurement, Prior, SearchRange, Workspace};
 use legcal_model::Side;
 use legcal_synth::i4_scene::{BarTruth, LimbsFile};
 use nalgebra::{Vector2, Vector3};
@@ -259,14 +259,15 @@ pub fn evaluate(
     let started = std::time::Instant::now();
     let results: Vec<(String, Result<PhotoMeasurement, String>)> = rows
         .par_iter()
-        .map(|row| {
+        .map_init(Workspace::default, |workspace, row| {
             let measured = image::open(dataset.join(&row.image))
                 .map_err(|e| e.to_string())
                 .and_then(|img| {
                     let grey = img.to_luma8();
                     let pixels: Vec<f32> = grey.as_raw().iter().map(|&v| v as f32).collect();
-                    let measured = measure_photo(&pixels, camera, &prior, &row.q, range)
-                        .map_err(|e| e.to_string())?;
+                    let measured =
+                        measure_photo_in(workspace, &pixels, camera, &prior, &row.q, range)
+                            .map_err(|e| e.to_string())?;
                     if std::env::var("LEGCAL_DEBUG").is_ok() {
                         for (leg, side, why) in &measured.missing {
                             eprintln!(

@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use legcal_dataset::output::{check_writable, write_file, Overwrite};
 use legcal_dataset::{legs_csv, AxesFile, CameraFile, I4Config, Photo, ToolStamp};
-use legcal_limbs::{measure_photo, Prior, SearchRange};
+use legcal_limbs::{measure_photo_in, Prior, SearchRange, Workspace};
 use rayon::prelude::*;
 
 use crate::Outcome;
@@ -161,8 +161,8 @@ pub fn measure_dataset(
     let range = SearchRange::default();
     let outcomes: Vec<PhotoOutcome> = rows
         .par_iter()
-        .map(|row| {
-            let outcome = measure_row(dataset, row, camera, prior, &range, overlays);
+        .map_init(Workspace::default, |workspace, row| {
+            let outcome = measure_row(workspace, dataset, row, camera, prior, &range, overlays);
             bar.inc(1);
             outcome
         })
@@ -362,6 +362,7 @@ pub fn overlay_name(image: &str, extension: &str) -> String {
 }
 
 fn measure_row(
+    workspace: &mut Workspace,
     dataset: &Path,
     row: &legs_csv::LegRow,
     camera: &legcal_lens::Camera,
@@ -396,7 +397,7 @@ fn measure_row(
         };
     }
     let pixels: Vec<f32> = grey.as_raw().iter().map(|&v| v as f32).collect();
-    let measured = match measure_photo(&pixels, camera, prior, &row.q, range) {
+    let measured = match measure_photo_in(workspace, &pixels, camera, prior, &row.q, range) {
         Ok(m) => m,
         Err(e) => {
             return PhotoOutcome {

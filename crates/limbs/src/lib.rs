@@ -315,8 +315,28 @@ fn partner_from_fits(s: &Station, fits: &[LimbPair]) -> Option<Partner> {
     })
 }
 
+/// The buffers one photo's measurement works in, kept for the next photo (one per thread:
+/// rayon's `map_init`): the gradients' 27 MB per 1024×768 photo, which allocated anew took
+/// their pages from the system one fault at a time, 40 % of the gradients' time.
+#[derive(Default)]
+pub struct Workspace {
+    gradients: search::Gradients,
+}
+
 /// Measures one photo (grey levels, row-major) with the calibrated camera.
 pub fn measure_photo(
+    pixels: &[f32],
+    camera: &Camera,
+    prior: &Prior,
+    q: &Joints,
+    range: &SearchRange,
+) -> Result<PhotoMeasurement, LimbsError> {
+    measure_photo_in(&mut Workspace::default(), pixels, camera, prior, q, range)
+}
+
+/// [`measure_photo`] in the buffers of `workspace`.
+pub fn measure_photo_in(
+    workspace: &mut Workspace,
     pixels: &[f32],
     camera: &Camera,
     prior: &Prior,
@@ -332,9 +352,10 @@ pub fn measure_photo(
         });
     }
     let predicted = predict::predict(camera, prior, q)?;
-    let gradients = search::Gradients::new(pixels, w, h);
+    workspace.gradients.update(pixels, w, h);
+    let gradients = &workspace.gradients;
     let centre = Vector2::new(camera.cx, camera.cy);
-    let located = search::locate(&gradients, &predicted, range, centre);
+    let located = search::locate(gradients, &predicted, range, centre);
     let photo = Photo {
         pixels,
         width: w,

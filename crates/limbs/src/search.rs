@@ -20,6 +20,7 @@ use nalgebra::{Rotation2, Vector2};
 use crate::predict::{BarPrediction, Station};
 
 /// A grey image as `f32`, with its smoothed gradient.
+#[derive(Default)]
 pub struct Gradient {
     /// The grid the gradient is stored on: every `step`-th pixel of the image.
     pub width: usize,
@@ -34,9 +35,28 @@ impl Gradient {
     /// `step`-th pixel in each direction (a smoothing of σ ≥ 2·step passes nothing the
     /// coarser grid would alias: the Gaussian's response at its Nyquist frequency is below
     /// 1e-3, and the lookups of a 4× smaller gradient stay in cache).
-    pub fn new(image: &[f32], width: usize, height: usize, sigma: f64, step: usize) -> Gradient {
-        let (smooth, w, h) = blur(image, width, height, sigma, step);
-        let mut g = vec![[0.0; 2]; w * h];
+    #[cfg(test)]
+    fn new(image: &[f32], width: usize, height: usize, sigma: f64, step: usize) -> Gradient {
+        let mut gradient = Gradient::default();
+        gradient.update(image, width, height, sigma, step, &mut Scratch::default());
+        gradient
+    }
+
+    /// The gradient of another image, in the buffers of this one (and `scratch`'s).
+    fn update(
+        &mut self,
+        image: &[f32],
+        width: usize,
+        height: usize,
+        sigma: f64,
+        step: usize,
+        scratch: &mut Scratch,
+    ) {
+        let (w, h) = blur(image, width, height, sigma, step, scratch);
+        let smooth = &scratch.smooth;
+        let g = &mut self.g;
+        g.clear();
+        g.resize(w * h, [0.0; 2]);
         let scale = 0.5 / step as f32;
         for y in 1..h.saturating_sub(1) {
             for x in 1..w - 1 {
@@ -47,12 +67,7 @@ impl Gradient {
                 ];
             }
         }
-        Gradient {
-            width: w,
-            height: h,
-            step,
-            g,
-        }
+        (self.width, self.height, self.step) = (w, h, step);
     }
 
     /// Gradient at `p` (image pixels; bilinear on the grid), zero outside. Inlined: the
@@ -103,15 +118,31 @@ fn limb_points(s: &Station) -> [(Vector2<f64>, Vector2<f64>); 2] {
     [(s.centre - reach, s.normal), (s.centre + reach, -s.normal)]
 }
 
+/// The buffers of [`blur`]: its pass along x and its result.
+#[derive(Default)]
+struct Scratch {
+    across: Vec<f32>,
+    full_row: Vec<f32>,
+    smooth: Vec<f32>,
+}
+
+/// `buffer` holding `n` zeros (its allocation kept).
+fn zeroed(buffer: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
+    buffer.clear();
+    buffer.resize(n, 0.0);
+    buffer
+}
+
 /// The image smoothed by a Gaussian of `sigma` px at every `step`-th pixel in each direction,
-/// and the size of that grid.
+/// into `scratch.smooth`; the size of that grid.
 fn blur(
     image: &[f32],
     width: usize,
     height: usize,
     sigma: f64,
     step: usize,
-) -> (Vec<f32>, usize, usize) {
+    scratch: &mut Scratch,
+) -> (usize, usize) {
     let radius = (3.0 * sigma).ceil() as usize;
     let kernel: Vec<f32> = (0..=2 * radius)
         .map(|i| {
@@ -129,10 +160,10 @@ fn blur(
     // ends with the clamp.
     let end = (width.saturating_sub(radius)).div_ceil(step).min(w);
     let interior = radius.div_ceil(step).min(end)..end;
-    let mut across = vec![0.0; w * height];
+    let across = zeroed(&mut scratch.across, w * height);
     // On a coarser grid, the interior at every pixel of the row first (the vectorized loop
     // beats one column in `step` by hand), then every `step`-th of it.
-    let mut full_row = vec![0.0; if step == 1 { 0 } else { width }];
+    let full_row = zeroed(&mut scratch.full_row, if step == 1 { 0 } else { width });
     for (row, out) in image.chunks_exact(width).zip(across.chunks_exact_mut(w)) {
         if !interior.is_empty() {
             let (first, last) = (interior.start * step, (interior.end - 1) * step);
@@ -167,7 +198,7 @@ fn blur(
     }
     // Along y, at the grid's rows: whole rows at a time (the same per-pixel order, over
     // contiguous memory).
-    let mut out = vec![0.0; w * h];
+    let out = zeroed(&mut scratch.smooth, w * h);
     for (row, target) in out.chunks_exact_mut(w).enumerate() {
         let y = row * step;
         for (k, weight) in kernel.iter().enumerate() {
@@ -178,7 +209,7 @@ fn blur(
             }
         }
     }
-    (out, w, h)
+    (w, h)
 }
 
 /// A rigid motion of the image plane (rotation about `pivot`, then a shift) with an offset
@@ -328,6 +359,7 @@ impl Default for SearchRange {
 }
 
 /// The photo's gradients at the three smoothings the search reads.
+#[derive(Default)]
 pub struct Gradients {
     /// σ 1 px: the last steps.
     pub fine: Gradient,
@@ -335,15 +367,24 @@ pub struct Gradients {
     pub broad: Gradient,
     /// σ 5 px, on every second pixel: the wide stages' whole ranges, at 6 px steps.
     pub coarse: Gradient,
+    scratch: Scratch,
 }
 
 impl Gradients {
     pub fn new(image: &[f32], width: usize, height: usize) -> Gradients {
-        Gradients {
-            fine: Gradient::new(image, width, height, 1.0, 1),
-            broad: Gradient::new(image, width, height, 2.5, 1),
-            coarse: Gradient::new(image, width, height, 5.0, 2),
-        }
+        let mut gradients = Gradients::default();
+        gradients.update(image, width, height);
+        gradients
+    }
+
+    /// The gradients of another photo, in the buffers of these: some 27 MB per 1024×768
+    /// photo that a new allocation would take from the system page by page again (its page
+    /// faults were 40 % of the gradients' time).
+    pub fn update(&mut self, image: &[f32], width: usize, height: usize) {
+        let scratch = &mut self.scratch;
+        self.fine.update(image, width, height, 1.0, 1, scratch);
+        self.broad.update(image, width, height, 2.5, 1, scratch);
+        self.coarse.update(image, width, height, 5.0, 2, scratch);
     }
 }
 
@@ -427,6 +468,7 @@ pub fn locate(
         fine,
         broad,
         coarse,
+        ..
     } = gradients;
     let bars: Vec<&[Station]> = predicted.iter().map(|b| b.stations.as_slice()).collect();
     // 1. The whole photo: 6 px and 1° over the range on the coarse gradient, every 12th
@@ -718,6 +760,31 @@ impl LegMove {
 mod tests {
     use super::*;
 
+    /// Gradients updated in the buffers of another photo's, of another size, are a new
+    /// photo's.
+    #[test]
+    fn reused_buffers_hold_the_new_photo_only() {
+        let image = |width: usize, height: usize, seed: usize| -> Vec<f32> {
+            (0..width * height)
+                .map(|i| ((i * 7919 + seed) % 251) as f32)
+                .collect()
+        };
+        let mut reused = Gradients::new(&image(61, 47, 1), 61, 47);
+        for (width, height) in [(40, 33), (61, 47)] {
+            let photo = image(width, height, 2);
+            reused.update(&photo, width, height);
+            let fresh = Gradients::new(&photo, width, height);
+            for (a, b) in [
+                (&reused.fine, &fresh.fine),
+                (&reused.broad, &fresh.broad),
+                (&reused.coarse, &fresh.coarse),
+            ] {
+                assert_eq!((a.width, a.height, a.step), (b.width, b.height, b.step));
+                assert!(a.g == b.g, "{width}×{height}: the gradients differ");
+            }
+        }
+    }
+
     /// The separable blur against the direct double sum with clamped borders, on images wider
     /// and narrower than the kernel, on the full grid and on every second pixel.
     #[test]
@@ -732,7 +799,9 @@ mod tests {
             let image: Vec<f32> = (0..width * height)
                 .map(|i| ((i * 7919) % 251) as f32 + (i % width) as f32)
                 .collect();
-            let (got, w, h) = blur(&image, width, height, sigma, step);
+            let mut scratch = Scratch::default();
+            let (w, h) = blur(&image, width, height, sigma, step, &mut scratch);
+            let got = scratch.smooth;
             assert_eq!((w, h), (width.div_ceil(step), height.div_ceil(step)));
             let radius = (3.0 * sigma).ceil() as i64;
             let weight = |d: i64| (-((d * d) as f64) / (2.0 * sigma * sigma)).exp();
