@@ -109,4 +109,19 @@ fn bars_one_behind_the_other_are_reported_missing_and_why() {
             "{image} leg {leg} side {side:?}: {why:?}"
         );
     }
+    // Of each such pair, one is said to be in front and the other behind.
+    for (image, leg, _) in &report.missed {
+        let said = |words: &str| {
+            report
+                .reasons
+                .iter()
+                .filter(|(i, l, _, why)| i == image && l == leg && why.contains(words))
+                .count()
+        };
+        assert_eq!(
+            (said("this bar in front"), said("this bar behind")),
+            (1, 1),
+            "{image} leg {leg}"
+        );
+    }
 }

@@ -466,6 +466,23 @@ pub fn measure_photo_in(
             }
         }
     }
+    // Of two bars one behind the other, the one in front by the prior, at the bar's middle
+    // (the two are parallel; seen edge-on, their depths differ by about their spacing while
+    // their order across the image turns with the slightest error of the prior). Neither is
+    // measured: fitted alone where the search put them, seed 41's front bars were measured
+    // on the strip the bar behind shows (the search had swapped the two) or on half a bar
+    // (it had put both on one).
+    let in_front = |b: usize| {
+        let (Some(o), Some(middle)) = (
+            partner_of(&predicted, b),
+            predicted[b].stations.get(predicted[b].stations.len() / 2),
+        ) else {
+            return false;
+        };
+        let depth =
+            |k: usize| (predicted[k].top_in_cam.coords + predicted[k].u_in_cam * middle.s).norm();
+        depth(b) < depth(o)
+    };
     // Each bar's held fits: its blur and light angle from the first pass, then every clear
     // station with those held.
     let mut hows: Vec<Vec<(&Station, StationFit)>> = vec![Vec::new(); located.len()];
@@ -493,8 +510,13 @@ pub fn measure_photo_in(
                 format!(
                     "no bar profile found: it overlaps the other bar of its leg at {overlapping} \
                      of its {} stations clear of other legs (one behind the other, the leg seen \
-                     edge-on)",
-                    clear.len()
+                     edge-on: this bar {})",
+                    clear.len(),
+                    if in_front(b) {
+                        "in front"
+                    } else {
+                        "behind, one of its limbs hidden"
+                    }
                 )
             } else {
                 format!(
