@@ -70,9 +70,11 @@ impl Normal {
     }
 }
 
-/// The table of `T(t, s)`: `t` from −T_MAX to T_MAX, `ln s` from ln S_MIN to ln S_MAX.
+/// The table of `T(t, s)`: `t` from −T_MAX to T_MAX, `ln s` from ln S_MIN to ln S_MAX; each
+/// column (one `s`) built the first time a profile needs it (the profiles of a photo need a
+/// few of the 97; all of them took 0.55 G instructions, some 60 ms, before the first profile).
 struct SqrtTable {
-    values: Vec<f64>,
+    columns: Vec<OnceLock<Vec<f64>>>,
 }
 
 const T_MAX: f64 = 5.0;
@@ -83,32 +85,39 @@ const S_STEPS: usize = 96;
 
 fn sqrt_table() -> &'static SqrtTable {
     static TABLE: OnceLock<SqrtTable> = OnceLock::new();
-    TABLE.get_or_init(|| {
-        let mut values = Vec::with_capacity((T_STEPS + 1) * (S_STEPS + 1));
-        for k in 0..=S_STEPS {
+    TABLE.get_or_init(|| SqrtTable {
+        columns: (0..=S_STEPS).map(|_| OnceLock::new()).collect(),
+    })
+}
+
+impl SqrtTable {
+    /// Column `k`: `T(t, s_k)` at the `T_STEPS + 1` values of `t`.
+    fn column(&self, k: usize) -> &[f64] {
+        self.columns[k].get_or_init(|| {
             let s = (S_MIN.ln() + (S_MAX.ln() - S_MIN.ln()) * k as f64 / S_STEPS as f64).exp();
             let quad = chebyshev_nodes(s);
-            for i in 0..=T_STEPS {
-                let t = -T_MAX + 2.0 * T_MAX * i as f64 / T_STEPS as f64;
-                let value = if s < 0.02 {
-                    // Nodes too sparse for the kernel: the blur of the half-disc profile is
-                    // the profile itself to this accuracy, away from the ends, and a
-                    // closed-form edge near them would matter less than 1e-3.
-                    sharp_blur(t, s)
-                } else {
-                    // Only the nodes within 9 kernel widths (the rest add below 1e-17 each).
-                    let low = quad.partition_point(|(xi, _)| *xi < t - 9.0 * s);
-                    let high = quad.partition_point(|(xi, _)| *xi <= t + 9.0 * s);
-                    quad[low..high]
-                        .iter()
-                        .map(|(xi, w)| w * normal_pdf((t - xi) / s) / s)
-                        .sum::<f64>()
-                };
-                values.push(value);
-            }
-        }
-        SqrtTable { values }
-    })
+            (0..=T_STEPS)
+                .map(|i| {
+                    let t = -T_MAX + 2.0 * T_MAX * i as f64 / T_STEPS as f64;
+                    if s < 0.02 {
+                        // Nodes too sparse for the kernel: the blur of the half-disc profile
+                        // is the profile itself to this accuracy, away from the ends, and a
+                        // closed-form edge near them would matter less than 1e-3.
+                        sharp_blur(t, s)
+                    } else {
+                        // Only the nodes within 9 kernel widths (the rest add below 1e-17
+                        // each).
+                        let low = quad.partition_point(|(xi, _)| *xi < t - 9.0 * s);
+                        let high = quad.partition_point(|(xi, _)| *xi <= t + 9.0 * s);
+                        quad[low..high]
+                            .iter()
+                            .map(|(xi, w)| w * normal_pdf((t - xi) / s) / s)
+                            .sum::<f64>()
+                    }
+                })
+                .collect()
+        })
+    }
 }
 
 /// Gauss–Chebyshev nodes of the second kind, which integrate `√(1 − ξ²) f(ξ)` with the weight
@@ -150,8 +159,9 @@ fn sharp_blur(t: f64, s: f64) -> f64 {
 /// shared by its samples).
 #[derive(Clone, Copy, Debug)]
 struct Column {
-    /// Lower column and the fraction towards the next.
-    k: usize,
+    /// The lower column and the next, and the fraction towards the next.
+    low: &'static [f64],
+    high: &'static [f64],
     a: f64,
     /// `∂(column fraction)/∂s`, zero where `s` is clamped to the table.
     d_fraction: f64,
@@ -164,8 +174,10 @@ impl Column {
         let span = S_MAX.ln() - S_MIN.ln();
         let fs = (s.ln() - S_MIN.ln()) / span * S_STEPS as f64;
         let k = (fs.floor() as usize).min(S_STEPS - 1);
+        let table = sqrt_table();
         Column {
-            k,
+            low: table.column(k),
+            high: table.column(k + 1),
             a: fs - k as f64,
             d_fraction: if inside_s {
                 S_STEPS as f64 / (span * s)
@@ -179,19 +191,17 @@ impl Column {
 /// `T(t, s)` and its slopes `∂T/∂t`, `∂T/∂s` (those of the bilinear interpolant), `s` given
 /// by its column.
 fn table_value(t: f64, column: &Column) -> [f64; 3] {
-    let table = sqrt_table();
     if t.abs() >= T_MAX {
         return [0.0; 3];
     }
     let ft = (t + T_MAX) / (2.0 * T_MAX) * T_STEPS as f64;
     let kt = (ft as usize).min(T_STEPS - 1);
-    let (ks, a, b) = (column.k, column.a, ft - kt as f64);
-    let at = |k: usize, i: usize| table.values[k * (T_STEPS + 1) + i];
+    let (a, b) = (column.a, ft - kt as f64);
     let (v00, v01, v10, v11) = (
-        at(ks, kt),
-        at(ks, kt + 1),
-        at(ks + 1, kt),
-        at(ks + 1, kt + 1),
+        column.low[kt],
+        column.low[kt + 1],
+        column.high[kt],
+        column.high[kt + 1],
     );
     let (low, high) = ((1.0 - b) * v00 + b * v01, (1.0 - b) * v10 + b * v11);
     let value = (1.0 - a) * low + a * high;
@@ -957,7 +967,7 @@ mod basis_tests {
                         phi.cos().powi(2) * normal_pdf((t - phi.sin()) / s) / s * h
                     })
                     .sum();
-                let got = table.values[k * (T_STEPS + 1) + i];
+                let got = table.column(k)[i];
                 assert!(
                     (got - expected).abs() < 1e-12,
                     "t {t} s {s}: {got} vs {expected}"
