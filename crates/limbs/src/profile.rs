@@ -72,7 +72,7 @@ impl Normal {
 
 /// The table of `T(t, s)`: `t` from −T_MAX to T_MAX, `ln s` from ln S_MIN to ln S_MAX; each
 /// column (one `s`) built the first time a profile needs it (the profiles of a photo need a
-/// few of the 97; all of them took 0.55 G instructions, some 60 ms, before the first profile).
+/// few of the 97; all of them took 0.65 G instructions before the first profile).
 struct SqrtTable {
     columns: Vec<OnceLock<Vec<f64>>>,
 }
