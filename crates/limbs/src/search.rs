@@ -53,7 +53,11 @@ impl Gradient {
         scratch: &mut Scratch,
     ) {
         let (w, h) = blur(image, width, height, sigma, step, scratch);
-        let smooth = &scratch.smooth;
+        self.differentiate(&scratch.smooth, w, h, step);
+    }
+
+    /// Central differences of `smooth`, a `w`×`h` grid of every `step`-th pixel.
+    fn differentiate(&mut self, smooth: &[f32], w: usize, h: usize, step: usize) {
         let g = &mut self.g;
         g.clear();
         g.resize(w * h, [0.0; 2]);
@@ -118,12 +122,14 @@ fn limb_points(s: &Station) -> [(Vector2<f64>, Vector2<f64>); 2] {
     [(s.centre - reach, s.normal), (s.centre + reach, -s.normal)]
 }
 
-/// The buffers of [`blur`]: its pass along x and its result.
+/// The buffers of [`blur`]: its pass along x and its result; and a smoothed image on every
+/// second pixel.
 #[derive(Default)]
 struct Scratch {
     across: Vec<f32>,
     full_row: Vec<f32>,
     smooth: Vec<f32>,
+    half: Vec<f32>,
 }
 
 /// `buffer` holding `n` zeros (its allocation kept).
@@ -380,11 +386,28 @@ impl Gradients {
     /// The gradients of another photo, in the buffers of these: some 27 MB per 1024×768
     /// photo that a new allocation would take from the system page by page again (its page
     /// faults were 40 % of the gradients' time).
+    ///
+    /// The coarse one from the broad one's smoothed image on every second pixel (σ 2.5 px
+    /// passes 5e-4 of its Nyquist frequency), smoothed again by σ 2.17 of those pixels: σ 5 px
+    /// in all, for a fifth of the taps of smoothing the photo by 5 px directly.
     pub fn update(&mut self, image: &[f32], width: usize, height: usize) {
         let scratch = &mut self.scratch;
         self.fine.update(image, width, height, 1.0, 1, scratch);
         self.broad.update(image, width, height, 2.5, 1, scratch);
-        self.coarse.update(image, width, height, 5.0, 2, scratch);
+        let (w, h) = (width.div_ceil(2), height.div_ceil(2));
+        let mut half = std::mem::take(&mut scratch.half);
+        half.clear();
+        half.extend(
+            scratch
+                .smooth
+                .chunks_exact(width)
+                .step_by(2)
+                .flat_map(|row| row.iter().step_by(2)),
+        );
+        let extra = (5.0f64.powi(2) - 2.5f64.powi(2)).sqrt() / 2.0;
+        blur(&half, w, h, extra, 1, scratch);
+        scratch.half = half;
+        self.coarse.differentiate(&scratch.smooth, w, h, 2);
     }
 }
 
@@ -783,6 +806,46 @@ mod tests {
                 assert!(a.g == b.g, "{width}×{height}: the gradients differ");
             }
         }
+    }
+
+    /// The coarse gradient (smoothed twice, on every second pixel between) against the photo
+    /// smoothed by σ 5 px at once, away from the borders.
+    #[test]
+    fn the_coarse_gradient_is_the_five_pixel_one() {
+        let (width, height) = (120, 90);
+        let image: Vec<f32> = (0..width * height)
+            .map(|i| {
+                let (x, y) = ((i % width) as f32, (i / width) as f32);
+                let bar = |c: f32, d: f32| if (d - c).abs() < 4.0 { -80.0 } else { 0.0 };
+                // Two bars, a ripple and pixel noise.
+                150.0
+                    + bar(50.0, x + 0.3 * y)
+                    + bar(70.0, y - 0.2 * x)
+                    + 10.0 * (0.4 * x).sin()
+                    + ((i * 7919) % 29) as f32
+            })
+            .collect();
+        let coarse = Gradients::new(&image, width, height).coarse;
+        let direct = Gradient::new(&image, width, height, 5.0, 2);
+        let largest = direct
+            .g
+            .iter()
+            .flatten()
+            .fold(0.0f32, |m, v| m.max(v.abs()));
+        let mut worst = 0.0f32;
+        for y in 10..direct.height - 10 {
+            for x in 10..direct.width - 10 {
+                let (a, b) = (
+                    coarse.g[y * direct.width + x],
+                    direct.g[y * direct.width + x],
+                );
+                worst = worst.max((a[0] - b[0]).abs()).max((a[1] - b[1]).abs());
+            }
+        }
+        assert!(
+            worst < 0.005 * largest,
+            "{worst} against a largest {largest}"
+        );
     }
 
     /// The separable blur against the direct double sum with clamped borders, on images wider
