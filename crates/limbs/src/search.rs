@@ -26,6 +26,7 @@ pub struct Gradient {
     pub width: usize,
     pub height: usize,
     step: usize,
+    inv_step: f64,
     /// `(∂x, ∂y)` per grid point, interleaved: a bilinear lookup reads one neighbourhood.
     g: Vec<[f32; 2]>,
 }
@@ -72,34 +73,34 @@ impl Gradient {
             }
         }
         (self.width, self.height, self.step) = (w, h, step);
+        self.inv_step = 1.0 / step as f64;
     }
 
     /// Gradient at `p` (image pixels; bilinear on the grid), zero outside. Inlined: the
     /// search calls it some 4 million times per photo.
     #[inline(always)]
     fn at(&self, p: Vector2<f64>) -> Vector2<f64> {
-        let p = if self.step == 1 {
-            p
-        } else {
-            p * (1.0 / self.step as f64)
-        };
+        let p = if self.step == 1 { p } else { p * self.inv_step };
         // Truncation is the floor here (negative coordinates are outside): `floor` itself is a
         // call into libm without SSE 4.1, 3 % of the limb stage.
-        if !(p.x >= 0.0 && p.y >= 0.0) {
+        if !(p.x >= 0.0 && p.y >= 0.0 && p.x < self.width as f64 && p.y < self.height as f64) {
             return Vector2::zeros();
         }
-        let (x, y) = (p.x as usize, p.y as usize);
-        if x + 1 >= self.width || y + 1 >= self.height {
-            return Vector2::zeros();
-        }
-        let (a, b) = ((p.x - x as f64) as f32, (p.y - y as f64) as f32);
-        let i = y * self.width + x;
-        let (g00, g10, g01, g11) = (
-            self.g[i],
-            self.g[i + 1],
-            self.g[i + self.width],
-            self.g[i + self.width + 1],
+        let (x, y) = (p.x as u32 as usize, p.y as u32 as usize);
+        let (a, b) = (
+            (p.x - x as u32 as f64) as f32,
+            (p.y - y as u32 as f64) as f32,
         );
+        let i = y * self.width + x;
+        // The four neighbours within one slice (one bounds check); zero on the last row and
+        // column.
+        let Some(cell) = self.g.get(i..i + self.width + 2) else {
+            return Vector2::zeros();
+        };
+        if x + 1 >= self.width {
+            return Vector2::zeros();
+        }
+        let (g00, g10, g01, g11) = (cell[0], cell[1], cell[self.width], cell[self.width + 1]);
         let mix = |k: usize| {
             (1.0 - a) * (1.0 - b) * g00[k]
                 + a * (1.0 - b) * g10[k]
