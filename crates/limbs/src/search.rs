@@ -784,6 +784,26 @@ impl LegMove {
 mod tests {
     use super::*;
 
+    /// A `width`×`height` image of 150 grey levels plus `detail(x, y, index)`.
+    fn test_image(
+        width: usize,
+        height: usize,
+        detail: impl Fn(f32, f32, usize) -> f32,
+    ) -> Vec<f32> {
+        (0..width * height)
+            .map(|i| 150.0 + detail((i % width) as f32, (i / width) as f32, i))
+            .collect()
+    }
+
+    /// −80 grey levels within `half_width` of `centre` along a coordinate `d`, else 0.
+    fn dark_bar(centre: f32, d: f32, half_width: f32) -> f32 {
+        if (d - centre).abs() < half_width {
+            -80.0
+        } else {
+            0.0
+        }
+    }
+
     /// Gradients updated in the buffers of another photo's, of another size, are a new
     /// photo's.
     #[test]
@@ -814,18 +834,13 @@ mod tests {
     #[test]
     fn the_coarse_gradient_is_the_five_pixel_one() {
         let (width, height) = (120, 90);
-        let image: Vec<f32> = (0..width * height)
-            .map(|i| {
-                let (x, y) = ((i % width) as f32, (i / width) as f32);
-                let bar = |c: f32, d: f32| if (d - c).abs() < 4.0 { -80.0 } else { 0.0 };
-                // Two bars, a ripple and pixel noise.
-                150.0
-                    + bar(50.0, x + 0.3 * y)
-                    + bar(70.0, y - 0.2 * x)
-                    + 10.0 * (0.4 * x).sin()
-                    + ((i * 7919) % 29) as f32
-            })
-            .collect();
+        // Two bars, a ripple and pixel noise.
+        let image = test_image(width, height, |x, y, i| {
+            dark_bar(50.0, x + 0.3 * y, 4.0)
+                + dark_bar(70.0, y - 0.2 * x, 4.0)
+                + 10.0 * (0.4 * x).sin()
+                + ((i * 7919) % 29) as f32
+        });
         let coarse = Gradients::new(&image, width, height).coarse;
         let direct = Gradient::new(&image, width, height, 5.0, 2);
         let largest = direct
@@ -896,14 +911,12 @@ mod tests {
     #[test]
     fn shifted_scores_are_the_moved_scores() {
         let (width, height) = (160, 120);
-        let image: Vec<f32> = (0..width * height)
-            .map(|i| {
-                let (x, y) = ((i % width) as f32, (i / width) as f32);
-                // Two dark bars and a ripple.
-                let bar = |c: f32, d: f32| if (d - c).abs() < 5.0 { -80.0 } else { 0.0 };
-                150.0 + bar(60.0, x + 0.2 * y) + bar(110.0, x - 0.1 * y) + 10.0 * (0.3 * x).sin()
-            })
-            .collect();
+        // Two dark bars and a ripple.
+        let image = test_image(width, height, |x, y, _| {
+            dark_bar(60.0, x + 0.2 * y, 5.0)
+                + dark_bar(110.0, x - 0.1 * y, 5.0)
+                + 10.0 * (0.3 * x).sin()
+        });
         let gradient = Gradient::new(&image, width, height, 5.0, 2);
         let bar = |x0: f64, slope: f64| -> Vec<Station> {
             (0..8)
