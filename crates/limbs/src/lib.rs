@@ -246,6 +246,29 @@ fn clear_stations<'a>(
         .collect()
 }
 
+/// The first-pass stations (every 5th by place on the bar) the three scouts are fitted at:
+/// those nearest a sixth, a half and five sixths of the way between the bar's first and last
+/// clear ones (by place: a crossing inside the bar moves only the scout nearest it).
+fn scout_places(clear: &[(usize, &Station, Option<Beside>)]) -> Vec<usize> {
+    let firsts: Vec<usize> = clear.iter().map(|c| c.0).filter(|k| k % 5 == 0).collect();
+    let (Some(&low), Some(&high)) = (firsts.first(), firsts.last()) else {
+        return Vec::new();
+    };
+    let mut places: Vec<usize> = [1.0, 3.0, 5.0]
+        .iter()
+        .filter_map(|sixths| {
+            let target = low as f64 + (high - low) as f64 * sixths / 6.0;
+            firsts.iter().copied().min_by(|a, b| {
+                (*a as f64 - target)
+                    .abs()
+                    .total_cmp(&(*b as f64 - target).abs())
+            })
+        })
+        .collect();
+    places.dedup();
+    places
+}
+
 /// Most rounds of fitting a bar with its partner placed by the partner's own fits, and the
 /// mean shift of its limb points below which another round is not needed, px.
 const PARTNER_ROUNDS: usize = 12;
@@ -384,14 +407,17 @@ pub fn measure_photo_in(
     // The median ratio of fitted to searched width over first-pass fits.
     let width_ratio = |fits: &[(usize, f64, f64, f64)]| median(fits.iter().map(|f| f.3).collect());
     // `partner_ratio`: fit a partner too close for half the floor beside the bar, its
-    // searched width taken that many times (else such a station is crowded). The stations at
-    // every 20th scout from 1 px of blur, the searched width and three light angles (the
-    // angle has local minima); when three or more scouts gave a fit, the others start once,
+    // searched width taken that many times (else such a station is crowded). Three stations
+    // (`scout_places`) scout from 1 px of blur, the searched width and three light angles (the
+    // angle has local minima); when all three gave a fit, the others start once,
     // from the scouts' median blur, light angle and width ratio, and again from the three
     // only where their fit ends more than 0.3 rad or 30 % of blur from that start. (Three
     // starts at every station were two thirds of the profile fits' time; from two scouts,
     // one of them a fit gone wrong, seed 31's legs/0007.png leg 3 took its blur and angle
-    // and its depth RMS went 1.4 → 8.2 mm.)
+    // and its depth RMS went 1.4 → 8.2 mm. Scouts at every 20th station were four on most
+    // bars, two on short ones, which then started cold everywhere, and the median of four
+    // falls between two minima when two scouts are wrong: three per bar took 14 % of the
+    // profile fits' instructions, depth RMS within ±9 % on seven renders, 0 % on average.)
     let first_pass =
         |clear: &[(usize, &Station, Option<Beside>)], blur_px: f64, partner_ratio: Option<f64>| {
             let fit_at = |(k, s, beside): &(usize, &Station, Option<Beside>),
@@ -410,9 +436,10 @@ pub fn measure_photo_in(
                     (*k, p.sigma, p.theta, ratio)
                 })
             };
+            let scout_at: Vec<usize> = scout_places(clear);
             let scouts: Vec<_> = clear
                 .iter()
-                .filter(|(k, _, _)| k % 20 == 0)
+                .filter(|(k, _, _)| scout_at.contains(k))
                 .filter_map(|c| fit_at(c, None, 1.0))
                 .collect();
             let (warm, width_start) = if scouts.len() >= 3 {
@@ -428,7 +455,7 @@ pub fn measure_photo_in(
             };
             let mut fits: Vec<_> = clear
                 .iter()
-                .filter(|(k, _, _)| k % 5 == 0 && k % 20 != 0)
+                .filter(|(k, _, _)| k % 5 == 0 && !scout_at.contains(k))
                 .filter_map(|c| {
                     let Some((sigma, theta)) = warm else {
                         return fit_at(c, None, 1.0);
@@ -724,6 +751,27 @@ pub fn measure_photo_in(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_scouts_sit_by_place_and_one_crossing_moves_only_its_own() {
+        let station = Station {
+            s: 0.0,
+            centre: Vector2::zeros(),
+            normal: Vector2::x(),
+            half_width: 4.0,
+        };
+        let all: Vec<(usize, &Station, Option<Beside>)> =
+            (0..71).map(|k| (k, &station, None)).collect();
+        assert_eq!(scout_places(&all), vec![10, 35, 60]);
+        // A crossing at 31–39 moves the middle scout to the nearest clear first-pass station.
+        let crossed: Vec<_> = all
+            .iter()
+            .copied()
+            .filter(|(k, _, _)| !(31..=39).contains(k))
+            .collect();
+        assert_eq!(scout_places(&crossed), vec![10, 30, 60]);
+        assert!(scout_places(&[]).is_empty());
+    }
 
     #[test]
     fn an_outlier_at_the_end_does_not_tilt_the_robust_line() {
