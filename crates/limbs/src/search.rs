@@ -38,23 +38,26 @@ impl Gradient {
     /// 1e-3, and the lookups of a 4× smaller gradient stay in cache).
     #[cfg(test)]
     fn new(image: &[f32], width: usize, height: usize, sigma: f64, step: usize) -> Gradient {
+        let mut scratch = Scratch::default();
+        blur(image, width, height, sigma, &mut scratch);
+        let (w, h) = every_step(&scratch.smooth, width, height, step, &mut scratch.half);
         let mut gradient = Gradient::default();
-        gradient.update(image, width, height, sigma, step, &mut Scratch::default());
+        gradient.differentiate(&scratch.half, w, h, step);
         gradient
     }
 
-    /// The gradient of another image, in the buffers of this one (and `scratch`'s).
+    /// The gradient of another image on the full grid, in the buffers of this one (and
+    /// `scratch`'s).
     fn update(
         &mut self,
         image: &[f32],
         width: usize,
         height: usize,
         sigma: f64,
-        step: usize,
         scratch: &mut Scratch,
     ) {
-        let (w, h) = blur(image, width, height, sigma, step, scratch);
-        self.differentiate(&scratch.smooth, w, h, step);
+        blur(image, width, height, sigma, scratch);
+        self.differentiate(&scratch.smooth, width, height, 1);
     }
 
     /// Central differences of `smooth`, a `w`×`h` grid of every `step`-th pixel.
@@ -128,7 +131,6 @@ fn limb_points(s: &Station) -> [(Vector2<f64>, Vector2<f64>); 2] {
 #[derive(Default)]
 struct Scratch {
     across: Vec<f32>,
-    full_row: Vec<f32>,
     smooth: Vec<f32>,
     half: Vec<f32>,
 }
@@ -140,16 +142,27 @@ fn zeroed(buffer: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
     buffer
 }
 
-/// The image smoothed by a Gaussian of `sigma` px at every `step`-th pixel in each direction,
-/// into `scratch.smooth`; the size of that grid.
-fn blur(
+/// Every `step`-th pixel of every `step`-th row of a `width`×`height` image, into `out`; the
+/// size of that grid.
+fn every_step(
     image: &[f32],
     width: usize,
     height: usize,
-    sigma: f64,
     step: usize,
-    scratch: &mut Scratch,
+    out: &mut Vec<f32>,
 ) -> (usize, usize) {
+    out.clear();
+    out.extend(
+        image
+            .chunks_exact(width)
+            .step_by(step)
+            .flat_map(|row| row.iter().step_by(step)),
+    );
+    (width.div_ceil(step), height.div_ceil(step))
+}
+
+/// The image smoothed by a Gaussian of `sigma` px, into `scratch.smooth`.
+fn blur(image: &[f32], width: usize, height: usize, sigma: f64, scratch: &mut Scratch) {
     let radius = (3.0 * sigma).ceil() as usize;
     let kernel: Vec<f32> = (0..=2 * radius)
         .map(|i| {
@@ -159,64 +172,46 @@ fn blur(
         .collect();
     let total: f32 = kernel.iter().sum();
     let kernel: Vec<f32> = kernel.iter().map(|k| k / total).collect();
-    let (w, h) = (width.div_ceil(step), height.div_ceil(step));
     // Separable passes, borders clamped; every pixel sums its taps in kernel order.
-    // Along x, row by row, at the grid's columns: on the full grid the interior a tap at a
-    // time over all its columns (the same per-pixel order, in a loop the compiler
-    // vectorizes), on a coarser one column by column; the columns within the radius of the
-    // ends with the clamp.
-    let end = (width.saturating_sub(radius)).div_ceil(step).min(w);
-    let interior = radius.div_ceil(step).min(end)..end;
-    let across = zeroed(&mut scratch.across, w * height);
-    // On a coarser grid, the interior at every pixel of the row first (the vectorized loop
-    // beats one column in `step` by hand), then every `step`-th of it.
-    let full_row = zeroed(&mut scratch.full_row, if step == 1 { 0 } else { width });
-    for (row, out) in image.chunks_exact(width).zip(across.chunks_exact_mut(w)) {
+    // Along x, row by row: the interior a tap at a time over all its columns (the same
+    // per-pixel order, in a loop the compiler vectorizes); the columns within the radius of
+    // the ends with the clamp.
+    let end = width.saturating_sub(radius);
+    let interior = radius.min(end)..end;
+    let across = zeroed(&mut scratch.across, width * height);
+    for (row, out) in image
+        .chunks_exact(width)
+        .zip(across.chunks_exact_mut(width))
+    {
         if !interior.is_empty() {
-            let (first, last) = (interior.start * step, (interior.end - 1) * step);
-            let target = if step == 1 {
-                &mut out[first..=last]
-            } else {
-                full_row[first..=last].fill(0.0);
-                &mut full_row[first..=last]
-            };
-            let n = last - first + 1;
+            let target = &mut out[interior.clone()];
             for (k, weight) in kernel.iter().enumerate() {
-                let taps = &row[first - radius + k..first - radius + k + n];
+                let taps = &row[interior.start - radius + k..interior.end - radius + k];
                 for (value, v) in target.iter_mut().zip(taps) {
                     *value += weight * v;
                 }
             }
-            if step > 1 {
-                for column in interior.clone() {
-                    out[column] = full_row[column * step];
-                }
-            }
         }
-        for column in (0..interior.start).chain(interior.end..w) {
-            let x = column * step;
+        for x in (0..interior.start).chain(interior.end..width) {
             let mut sum = 0.0;
             for (k, weight) in kernel.iter().enumerate() {
                 let i = (x + k).saturating_sub(radius).min(width - 1);
                 sum += weight * row[i];
             }
-            out[column] = sum;
+            out[x] = sum;
         }
     }
-    // Along y, at the grid's rows: whole rows at a time (the same per-pixel order, over
-    // contiguous memory).
-    let out = zeroed(&mut scratch.smooth, w * h);
-    for (row, target) in out.chunks_exact_mut(w).enumerate() {
-        let y = row * step;
+    // Along y: whole rows at a time (the same per-pixel order, over contiguous memory).
+    let out = zeroed(&mut scratch.smooth, width * height);
+    for (y, target) in out.chunks_exact_mut(width).enumerate() {
         for (k, weight) in kernel.iter().enumerate() {
             let source = (y + k).saturating_sub(radius).min(height - 1);
-            let line = &across[source * w..(source + 1) * w];
+            let line = &across[source * width..(source + 1) * width];
             for (t, v) in target.iter_mut().zip(line) {
                 *t += weight * v;
             }
         }
     }
-    (w, h)
 }
 
 /// A rigid motion of the image plane (rotation about `pivot`, then a shift) with an offset
@@ -393,20 +388,12 @@ impl Gradients {
     /// in all, for a fifth of the taps of smoothing the photo by 5 px directly.
     pub fn update(&mut self, image: &[f32], width: usize, height: usize) {
         let scratch = &mut self.scratch;
-        self.fine.update(image, width, height, 1.0, 1, scratch);
-        self.broad.update(image, width, height, 2.5, 1, scratch);
-        let (w, h) = (width.div_ceil(2), height.div_ceil(2));
+        self.fine.update(image, width, height, 1.0, scratch);
+        self.broad.update(image, width, height, 2.5, scratch);
         let mut half = std::mem::take(&mut scratch.half);
-        half.clear();
-        half.extend(
-            scratch
-                .smooth
-                .chunks_exact(width)
-                .step_by(2)
-                .flat_map(|row| row.iter().step_by(2)),
-        );
+        let (w, h) = every_step(&scratch.smooth, width, height, 2, &mut half);
         let extra = (5.0f64.powi(2) - 2.5f64.powi(2)).sqrt() / 2.0;
-        blur(&half, w, h, extra, 1, scratch);
+        blur(&half, w, h, extra, scratch);
         scratch.half = half;
         self.coarse.differentiate(&scratch.smooth, w, h, 2);
     }
@@ -879,8 +866,9 @@ mod tests {
                 .map(|i| ((i * 7919) % 251) as f32 + (i % width) as f32)
                 .collect();
             let mut scratch = Scratch::default();
-            let (w, h) = blur(&image, width, height, sigma, step, &mut scratch);
-            let got = scratch.smooth;
+            blur(&image, width, height, sigma, &mut scratch);
+            let mut got = Vec::new();
+            let (w, h) = every_step(&scratch.smooth, width, height, step, &mut got);
             assert_eq!((w, h), (width.div_ceil(step), height.div_ceil(step)));
             let radius = (3.0 * sigma).ceil() as i64;
             let weight = |d: i64| (-((d * d) as f64) / (2.0 * sigma * sigma)).exp();
