@@ -94,7 +94,7 @@ impl SqrtTable {
     /// Column `k`: `T(t, s_k)` at the `T_STEPS + 1` values of `t`.
     fn column(&self, k: usize) -> &[f64] {
         self.columns[k].get_or_init(|| {
-            let s = (S_MIN.ln() + (S_MAX.ln() - S_MIN.ln()) * k as f64 / S_STEPS as f64).exp();
+            let s = column_s(k);
             let quad = chebyshev_nodes(s);
             (0..=T_STEPS)
                 .map(|i| {
@@ -118,6 +118,11 @@ impl SqrtTable {
                 .collect()
         })
     }
+}
+
+/// The `s` of the table's column `k` (`ln s` evenly from ln S_MIN to ln S_MAX).
+fn column_s(k: usize) -> f64 {
+    (S_MIN.ln() + (S_MAX.ln() - S_MIN.ln()) * k as f64 / S_STEPS as f64).exp()
 }
 
 /// Gauss–Chebyshev nodes of the second kind, which integrate `√(1 − ξ²) f(ξ)` with the weight
@@ -952,7 +957,7 @@ mod basis_tests {
     fn the_table_holds_the_blurred_half_disc() {
         let table = sqrt_table();
         for k in (0..=S_STEPS).step_by(7).chain([S_STEPS]) {
-            let s = (S_MIN.ln() + (S_MAX.ln() - S_MIN.ln()) * k as f64 / S_STEPS as f64).exp();
+            let s = column_s(k);
             if s < 0.02 {
                 continue; // the sharp rule's, to 1e-3 (the comment in `sqrt_table`)
             }
