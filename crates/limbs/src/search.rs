@@ -63,13 +63,20 @@ impl Gradient {
     /// Central differences of `smooth`, a `w`×`h` grid of every `step`-th pixel.
     fn differentiate(&mut self, smooth: &[f32], w: usize, h: usize, step: usize) {
         let g = &mut self.g;
-        g.clear();
         g.resize(w * h, [0.0; 2]);
         let scale = 0.5 / step as f32;
-        for y in 1..h.saturating_sub(1) {
-            for x in 1..w - 1 {
+        // Zero on the border (the old values of the buffer are overwritten everywhere).
+        for y in 0..h {
+            let row = &mut g[y * w..(y + 1) * w];
+            if y == 0 || y + 1 >= h || w < 3 {
+                row.fill([0.0; 2]);
+                continue;
+            }
+            row[0] = [0.0; 2];
+            row[w - 1] = [0.0; 2];
+            for (x, value) in row.iter_mut().enumerate().take(w - 1).skip(1) {
                 let i = y * w + x;
-                g[i] = [
+                *value = [
                     scale * (smooth[i + 1] - smooth[i - 1]),
                     scale * (smooth[i + w] - smooth[i - w]),
                 ];
@@ -135,9 +142,9 @@ struct Scratch {
     half: Vec<f32>,
 }
 
-/// `buffer` holding `n` zeros (its allocation kept).
-fn zeroed(buffer: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
-    buffer.clear();
+/// `buffer` at `n` values, its allocation and old values kept: every caller overwrites them all
+/// (zeroing the gradients' buffers first was a tenth of their time).
+fn sized(buffer: &mut Vec<f32>, n: usize) -> &mut [f32] {
     buffer.resize(n, 0.0);
     buffer
 }
@@ -178,7 +185,7 @@ fn blur(image: &[f32], width: usize, height: usize, sigma: f64, scratch: &mut Sc
     // the ends with the clamp.
     let end = width.saturating_sub(radius);
     let interior = radius.min(end)..end;
-    let across = zeroed(&mut scratch.across, width * height);
+    let across = sized(&mut scratch.across, width * height);
     for (row, out) in image
         .chunks_exact(width)
         .zip(across.chunks_exact_mut(width))
@@ -187,8 +194,14 @@ fn blur(image: &[f32], width: usize, height: usize, sigma: f64, scratch: &mut Sc
             let target = &mut out[interior.clone()];
             for (k, weight) in kernel.iter().enumerate() {
                 let taps = &row[interior.start - radius + k..interior.end - radius + k];
-                for (value, v) in target.iter_mut().zip(taps) {
-                    *value += weight * v;
+                if k == 0 {
+                    for (value, v) in target.iter_mut().zip(taps) {
+                        *value = weight * v;
+                    }
+                } else {
+                    for (value, v) in target.iter_mut().zip(taps) {
+                        *value += weight * v;
+                    }
                 }
             }
         }
@@ -202,13 +215,19 @@ fn blur(image: &[f32], width: usize, height: usize, sigma: f64, scratch: &mut Sc
         }
     }
     // Along y: whole rows at a time (the same per-pixel order, over contiguous memory).
-    let out = zeroed(&mut scratch.smooth, width * height);
+    let out = sized(&mut scratch.smooth, width * height);
     for (y, target) in out.chunks_exact_mut(width).enumerate() {
         for (k, weight) in kernel.iter().enumerate() {
             let source = (y + k).saturating_sub(radius).min(height - 1);
             let line = &across[source * width..(source + 1) * width];
-            for (t, v) in target.iter_mut().zip(line) {
-                *t += weight * v;
+            if k == 0 {
+                for (t, v) in target.iter_mut().zip(line) {
+                    *t = weight * v;
+                }
+            } else {
+                for (t, v) in target.iter_mut().zip(line) {
+                    *t += weight * v;
+                }
             }
         }
     }
@@ -271,60 +290,149 @@ impl Gradient {
             .sum::<f64>()
             .abs()
     }
+
+    /// The signed station sums of [`Gradient::moved_score`] (before its magnitude) for the
+    /// stations moved by `m` and then by each of `offsets` along `direction`, into `sums`:
+    /// each station moved once for all the offsets.
+    fn offset_sums(
+        &self,
+        stations: &[Station],
+        m: &Move,
+        step: usize,
+        direction: Vector2<f64>,
+        offsets: &[f64],
+        sums: &mut [f64],
+    ) {
+        let rotation = Rotation2::new(m.angle);
+        sums.iter_mut().for_each(|v| *v = 0.0);
+        for s in stations.iter().step_by(step.max(1)) {
+            for (p, v) in limb_points(&m.apply(s, &rotation)) {
+                for (sum, o) in sums.iter_mut().zip(offsets) {
+                    *sum += self.at(p + direction * *o).dot(&v);
+                }
+            }
+        }
+    }
 }
 
-impl Gradient {
+/// A gradient split by the phase of its grid points modulo `cells` in each direction, each
+/// phase's `∂x` and `∂y` stored apart with `y` fastest: the whole-photo stage reads a point's
+/// shifts by whole multiples of `cells` as contiguous runs (a loop the compiler vectorizes)
+/// instead of one bilinear lookup each (that lookup was a tenth of the limb stage's time).
+#[derive(Default)]
+pub struct Phases {
+    cells: usize,
+    width: usize,
+    height: usize,
+    /// Per phase `(x mod cells, y mod cells)`, `x`-phase major: its column count (`y` values)
+    /// and where it starts in `dx` and `dy`.
+    columns: Vec<usize>,
+    starts: Vec<usize>,
+    dx: Vec<f32>,
+    dy: Vec<f32>,
+}
+
+impl Phases {
+    /// `gradient`'s grid split by phases modulo `cells`, in the buffers of these.
+    fn update(&mut self, gradient: &Gradient, cells: usize) {
+        let (w, h) = (gradient.width, gradient.height);
+        (self.cells, self.width, self.height) = (cells, w, h);
+        self.columns.clear();
+        self.starts.clear();
+        self.dx.clear();
+        self.dy.clear();
+        for rx in 0..cells {
+            for ry in 0..cells {
+                self.starts.push(self.dx.len());
+                self.columns.push(h.saturating_sub(ry).div_ceil(cells));
+                for x in (rx..w).step_by(cells) {
+                    for y in (ry..h).step_by(cells) {
+                        let g = gradient.g[y * w + x];
+                        self.dx.push(g[0]);
+                        self.dy.push(g[1]);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The run of `len` values from grid point `(x, y)` on in steps of `cells` along `y`:
+    /// `(∂x, ∂y)` slices.
+    fn run(&self, x: usize, y: usize, len: usize) -> (&[f32], &[f32]) {
+        let c = self.cells;
+        let phase = (x % c) * c + y % c;
+        let at = self.starts[phase] + (x / c) * self.columns[phase] + y / c;
+        (&self.dx[at..at + len], &self.dy[at..at + len])
+    }
+
     /// The whole-photo score, `Σ_bars |Σ_limb points g(p + d)·v|`, for every shift
-    /// `d = (i − n, k − n)·spacing_px` with `i, k` in `0..=2n` (index `i·(2n + 1) + k`, `k`
-    /// fastest), given each bar's limb points `p` and signed normals `v`. `spacing_px` must
-    /// be a whole number of grid cells: every shift of a point then reads the grid at the
-    /// same fractions, so the bilinear weights are computed once per point.
+    /// `d = (i − n, k − n)·cells·step` (image px) with `i, k` in `0..=2n` (index
+    /// `i·(2n + 1) + k`, `k` fastest), given each bar's limb points `p` (image px) and signed
+    /// normals `v`, on the grid of `step` px that these phases split. Every shift of a point
+    /// reads the grid at the same fractions, so the bilinear weights are computed once per
+    /// point; a grid point outside (or on the last row or column) adds nothing.
     fn shifted_scores(
         &self,
         bars: &[Vec<(Vector2<f64>, Vector2<f64>)>],
         n: usize,
-        spacing_px: f64,
+        step: usize,
     ) -> Vec<f64> {
-        let cells = (spacing_px / self.step as f64).round() as i64;
-        debug_assert_eq!(cells as f64 * self.step as f64, spacing_px);
+        let cells = self.cells as i64;
         let side = 2 * n + 1;
         let mut total = vec![0.0; side * side];
         let mut bar = vec![0.0f64; side * side];
+        let mut run = vec![0.0f32; side];
         let (width, height) = (self.width as i64, self.height as i64);
+        // The shifts `i` (or `k`) whose base cell `z0 + i·cells` lies in `0..=len − 2`.
+        let valid = |z0: i64, len: i64| -> std::ops::Range<usize> {
+            let first = if z0 >= 0 {
+                0
+            } else {
+                (-z0 + cells - 1) / cells
+            };
+            let last = if z0 > len - 2 {
+                -1
+            } else {
+                (len - 2 - z0) / cells
+            };
+            let end = (last + 1).clamp(0, side as i64);
+            first.min(end) as usize..end as usize
+        };
         for points in bars {
             bar.iter_mut().for_each(|v| *v = 0.0);
             for (p, v) in points {
-                let q = (p - Vector2::repeat(n as f64 * spacing_px)) / self.step as f64;
+                let q = p / step as f64 - Vector2::repeat((n as i64 * cells) as f64);
                 let (x0, y0) = (q.x.floor(), q.y.floor());
                 let (a, b) = ((q.x - x0) as f32, (q.y - y0) as f32);
-                let weights = [(1.0 - a) * (1.0 - b), a * (1.0 - b), (1.0 - a) * b, a * b];
                 let (x0, y0) = (x0 as i64, y0 as i64);
-                for i in 0..side {
-                    let x = x0 + i as i64 * cells;
-                    if x < 0 || x + 1 >= width {
-                        continue;
+                let (is, ks) = (valid(x0, width), valid(y0, height));
+                if is.is_empty() || ks.is_empty() {
+                    continue;
+                }
+                let (vx, vy) = (v.x as f32, v.y as f32);
+                // Each neighbour's weight times the normal's components.
+                let weights = [(1.0 - a) * (1.0 - b), (1.0 - a) * b, a * (1.0 - b), a * b];
+                let (wx, wy) = (weights.map(|w| w * vx), weights.map(|w| w * vy));
+                let len = ks.len();
+                for i in is {
+                    let x = (x0 + i as i64 * cells) as usize;
+                    let y = (y0 + ks.start as i64 * cells) as usize;
+                    let [(x00, y00), (x01, y01), (x10, y10), (x11, y11)] =
+                        [(0, 0), (0, 1), (1, 0), (1, 1)]
+                            .map(|(dx, dy)| self.run(x + dx, y + dy, len));
+                    let out = &mut run[..len];
+                    for (j, o) in out.iter_mut().enumerate() {
+                        *o = wx[0] * x00[j]
+                            + wy[0] * y00[j]
+                            + wx[1] * x01[j]
+                            + wy[1] * y01[j]
+                            + wx[2] * x10[j]
+                            + wy[2] * y10[j]
+                            + wx[3] * x11[j]
+                            + wy[3] * y11[j];
                     }
-                    for k in 0..side {
-                        let y = y0 + k as i64 * cells;
-                        if y < 0 || y + 1 >= height {
-                            continue;
-                        }
-                        let at = (y * width + x) as usize;
-                        let w = self.width;
-                        let cell = [
-                            self.g[at],
-                            self.g[at + 1],
-                            self.g[at + w],
-                            self.g[at + w + 1],
-                        ];
-                        let mix = |c: usize| {
-                            weights
-                                .iter()
-                                .zip(&cell)
-                                .map(|(weight, g)| weight * g[c])
-                                .sum::<f32>()
-                        };
-                        bar[i * side + k] += mix(0) as f64 * v.x + mix(1) as f64 * v.y;
+                    for (t, o) in bar[i * side + ks.start..].iter_mut().zip(out.iter()) {
+                        *t += *o as f64;
                     }
                 }
             }
@@ -369,6 +477,8 @@ pub struct Gradients {
     pub broad: Gradient,
     /// σ 5 px, on every second pixel: the wide stages' whole ranges, at 6 px steps.
     pub coarse: Gradient,
+    /// The coarse one split by phases of its 6-px shifts (3 of its cells).
+    coarse_phases: Phases,
     scratch: Scratch,
 }
 
@@ -396,6 +506,7 @@ impl Gradients {
         blur(&half, w, h, extra, scratch);
         scratch.half = half;
         self.coarse.differentiate(&scratch.smooth, w, h, 2);
+        self.coarse_phases.update(&self.coarse, 3);
     }
 }
 
@@ -439,13 +550,6 @@ fn grid_maxima<const D: usize>(shape: [usize; D], scores: &[f64], count: usize) 
     maxima.into_iter().take(count).map(|m| m.1).collect()
 }
 
-/// Every point of a grid of `shape` scored, in `grid_maxima`'s order.
-fn grid_scores<const D: usize>(shape: [usize; D], score: impl Fn([usize; D]) -> f64) -> Vec<f64> {
-    (0..shape.iter().product())
-        .map(|i| score(grid_point(shape, i)))
-        .collect()
-}
-
 /// The coordinates of the `i`-th point of a grid of `shape` (row-major, the last dimension
 /// fastest).
 fn grid_point<const D: usize>(shape: [usize; D], mut i: usize) -> [usize; D] {
@@ -479,6 +583,7 @@ pub fn locate(
         fine,
         broad,
         coarse,
+        coarse_phases,
         ..
     } = gradients;
     let bars: Vec<&[Station]> = predicted.iter().map(|b| b.stations.as_slice()).collect();
@@ -519,7 +624,7 @@ pub fn locate(
                     .collect()
             })
             .collect();
-        scores.extend(coarse.shifted_scores(&limbs, n_shift, 6.0));
+        scores.extend(coarse_phases.shifted_scores(&limbs, n_shift, coarse.step));
     }
     let mut best = (f64::NEG_INFINITY, Move::identity());
     for c in grid_maxima(shape, &scores, CANDIDATES) {
@@ -599,7 +704,26 @@ pub fn locate(
             width: 1.0,
         };
         let mut best = (f64::NEG_INFINITY, LegMove::identity());
-        let scores = grid_scores(shape, |c| leg_score(coarse, &at(c), 12));
+        // The grid a rotation and spacing at a time, each bar's stations moved once for all
+        // the offsets.
+        let offsets: Vec<f64> = (0..shape[1]).map(|i| at([0, i, 0]).offset).collect();
+        let mut scores = vec![0.0; shape.iter().product()];
+        let mut sums = vec![0.0; offsets.len()];
+        for r in 0..shape[0] {
+            for f in 0..shape[2] {
+                let m = LegMove {
+                    offset: 0.0,
+                    ..at([r, 0, f])
+                }
+                .apply(pivot, normal);
+                for &b in &members {
+                    coarse.offset_sums(&placed[b], &m, 12, normal, &offsets, &mut sums);
+                    for (i, sum) in sums.iter().enumerate() {
+                        scores[(r * shape[1] + i) * shape[2] + f] += sum.abs();
+                    }
+                }
+            }
+        }
         for c in grid_maxima(shape, &scores, CANDIDATES) {
             let start = at(c);
             for dr in [-0.5, 0.0, 0.5] {
@@ -813,6 +937,11 @@ mod tests {
                 assert_eq!((a.width, a.height, a.step), (b.width, b.height, b.step));
                 assert!(a.g == b.g, "{width}×{height}: the gradients differ");
             }
+            let (a, b) = (&reused.coarse_phases, &fresh.coarse_phases);
+            assert!(
+                (&a.dx, &a.dy, &a.starts) == (&b.dx, &b.dy, &b.starts),
+                "{width}×{height}: the phases differ"
+            );
         }
     }
 
@@ -895,6 +1024,52 @@ mod tests {
         }
     }
 
+    /// A leg's coarse grid, its stations moved once for all offsets, gives the scores of the
+    /// moves it stands for.
+    #[test]
+    fn offset_sums_are_the_moved_scores() {
+        let (width, height) = (160, 120);
+        let image = test_image(width, height, |x, y, _| {
+            dark_bar(70.0, x + 0.3 * y, 4.0) + 8.0 * (0.2 * y).cos()
+        });
+        let gradient = Gradient::new(&image, width, height, 5.0, 2);
+        let stations: Vec<Station> = (0..30)
+            .map(|k| {
+                let y = 5.0 + 4.0 * k as f64;
+                Station {
+                    s: k as f64,
+                    centre: Vector2::new(66.0 - 0.3 * y, y),
+                    normal: Vector2::new(1.0, 0.3).normalize(),
+                    half_width: 4.4,
+                }
+            })
+            .collect();
+        let direction = Vector2::new(1.0, 0.25).normalize();
+        // Offsets that take the bar out of the image on both sides.
+        let offsets: Vec<f64> = (-14..=14).map(|i| i as f64 * 6.0).collect();
+        let m = Move {
+            pivot: Vector2::new(60.0, 55.0),
+            angle: 0.07,
+            spacing: 1.15,
+            spacing_dir: direction,
+            ..Move::identity()
+        };
+        let mut sums = vec![0.0; offsets.len()];
+        gradient.offset_sums(&stations, &m, 3, direction, &offsets, &mut sums);
+        assert!(sums.iter().any(|s| s.abs() > 50.0), "{sums:?}");
+        for (sum, o) in sums.iter().zip(&offsets) {
+            let shifted = Move {
+                shift: direction * *o,
+                ..m
+            };
+            let expected = gradient.moved_score(&stations, &shifted, 3);
+            assert!(
+                (sum.abs() - expected).abs() <= 1e-9 * (1.0 + expected),
+                "offset {o}: {sum} vs {expected}"
+            );
+        }
+    }
+
     /// The whole-photo stage's shortcut gives the scores of the moves it stands for.
     #[test]
     fn shifted_scores_are_the_moved_scores() {
@@ -925,8 +1100,11 @@ mod tests {
             .iter()
             .map(|stations| stations.iter().flat_map(limb_points).collect())
             .collect();
-        let n = 5;
-        let scores = gradient.shifted_scores(&limbs, n, 6.0);
+        // Shifts up to ±72 px: out of the image on every side.
+        let n = 12;
+        let mut phases = Phases::default();
+        phases.update(&gradient, 3);
+        let scores = phases.shifted_scores(&limbs, n, 2);
         // Something to compare: the bars score, and differently under different shifts.
         let highest = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let lowest = scores.iter().copied().fold(f64::INFINITY, f64::min);
