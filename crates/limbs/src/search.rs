@@ -179,12 +179,14 @@ fn blur(image: &[f32], width: usize, height: usize, sigma: f64, scratch: &mut Sc
         .collect();
     let total: f32 = kernel.iter().sum();
     let kernel: Vec<f32> = kernel.iter().map(|k| k / total).collect();
-    // Separable passes, borders clamped; every pixel sums its taps in kernel order.
-    // Along x, row by row: the interior a tap at a time over all its columns (the same
-    // per-pixel order, in a loop the compiler vectorizes); the columns within the radius of
-    // the ends with the clamp.
+    // Separable passes, borders clamped. The kernel is symmetric: each pixel sums its centre
+    // tap, then each pair of taps at ±d (added before the multiplication: half the
+    // multiplications). Along x, row by row: the interior a tap pair at a time over all its
+    // columns (the same per-pixel order, in a loop the compiler vectorizes); the columns within
+    // the radius of the ends with the clamp.
     let end = width.saturating_sub(radius);
     let interior = radius.min(end)..end;
+    let centre = kernel[radius];
     let across = sized(&mut scratch.across, width * height);
     for (row, out) in image
         .chunks_exact(width)
@@ -192,42 +194,43 @@ fn blur(image: &[f32], width: usize, height: usize, sigma: f64, scratch: &mut Sc
     {
         if !interior.is_empty() {
             let target = &mut out[interior.clone()];
-            for (k, weight) in kernel.iter().enumerate() {
-                let taps = &row[interior.start - radius + k..interior.end - radius + k];
-                if k == 0 {
-                    for (value, v) in target.iter_mut().zip(taps) {
-                        *value = weight * v;
-                    }
-                } else {
-                    for (value, v) in target.iter_mut().zip(taps) {
-                        *value += weight * v;
-                    }
+            for (value, v) in target.iter_mut().zip(&row[interior.clone()]) {
+                *value = centre * v;
+            }
+            for (d, weight) in kernel.iter().enumerate().skip(radius + 1) {
+                let d = d - radius;
+                let below = &row[interior.start - d..interior.end - d];
+                let above = &row[interior.start + d..interior.end + d];
+                for ((value, a), b) in target.iter_mut().zip(below).zip(above) {
+                    *value += weight * (a + b);
                 }
             }
         }
         for x in (0..interior.start).chain(interior.end..width) {
-            let mut sum = 0.0;
-            for (k, weight) in kernel.iter().enumerate() {
-                let i = (x + k).saturating_sub(radius).min(width - 1);
-                sum += weight * row[i];
+            let clamped = |x: i64| x.clamp(0, width as i64 - 1) as usize;
+            let mut sum = centre * row[x];
+            for d in 1..=radius as i64 {
+                let (a, b) = (row[clamped(x as i64 - d)], row[clamped(x as i64 + d)]);
+                sum += kernel[radius + d as usize] * (a + b);
             }
             out[x] = sum;
         }
     }
     // Along y: whole rows at a time (the same per-pixel order, over contiguous memory).
     let out = sized(&mut scratch.smooth, width * height);
+    let line = |y: i64| {
+        let y = y.clamp(0, height as i64 - 1) as usize;
+        &across[y * width..(y + 1) * width]
+    };
     for (y, target) in out.chunks_exact_mut(width).enumerate() {
-        for (k, weight) in kernel.iter().enumerate() {
-            let source = (y + k).saturating_sub(radius).min(height - 1);
-            let line = &across[source * width..(source + 1) * width];
-            if k == 0 {
-                for (t, v) in target.iter_mut().zip(line) {
-                    *t = weight * v;
-                }
-            } else {
-                for (t, v) in target.iter_mut().zip(line) {
-                    *t += weight * v;
-                }
+        for (t, v) in target.iter_mut().zip(line(y as i64)) {
+            *t = centre * v;
+        }
+        for (d, weight) in kernel.iter().enumerate().skip(radius + 1) {
+            let d = (d - radius) as i64;
+            let (below, above) = (line(y as i64 - d), line(y as i64 + d));
+            for ((t, a), b) in target.iter_mut().zip(below).zip(above) {
+                *t += weight * (a + b);
             }
         }
     }
@@ -420,7 +423,10 @@ impl Phases {
                     let [(x00, y00), (x01, y01), (x10, y10), (x11, y11)] =
                         [(0, 0), (0, 1), (1, 0), (1, 1)]
                             .map(|(dx, dy)| self.run(x + dx, y + dy, len));
+                    // All of one length: the loop without bounds checks, vectorized.
                     let out = &mut run[..len];
+                    let [x00, y00, x01, y01, x10, y10, x11, y11] =
+                        [x00, y00, x01, y01, x10, y10, x11, y11].map(|r| &r[..len]);
                     for (j, o) in out.iter_mut().enumerate() {
                         *o = wx[0] * x00[j]
                             + wy[0] * y00[j]
@@ -1120,8 +1126,10 @@ mod tests {
                 };
                 let expected: f64 = bars.iter().map(|b| gradient.moved_score(b, &m, 1)).sum();
                 let got = scores[i * (2 * n + 1) + k];
+                // Both sum f32 lookups in other orders: their rounding (~1e-7 of the terms) is
+                // relative to the terms' size, not to a sum that cancels near zero.
                 assert!(
-                    (got - expected).abs() <= 1e-6 * (1.0 + expected.abs()),
+                    (got - expected).abs() <= 1e-6 * highest,
                     "shift {i}, {k}: {got} vs {expected}"
                 );
             }
