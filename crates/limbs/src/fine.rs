@@ -93,6 +93,9 @@ pub struct StationFit {
     pub fit_partner: bool,
     /// The blur taken while it is not held, px: how much floor beside another bar suffices.
     pub blur_px: f64,
+    /// Where the fit starts: the centre's offset along the station's normal and the
+    /// half-width (px); `None` for the station's centre and `width_start`.
+    pub start: Option<(f64, f64)>,
 }
 
 impl Default for StationFit {
@@ -104,6 +107,7 @@ impl Default for StationFit {
             partner: None,
             fit_partner: true,
             blur_px: 1.0,
+            start: None,
         }
     }
 }
@@ -148,6 +152,7 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
         partner,
         fit_partner,
         blur_px,
+        start,
     } = *how;
     // The limbs expected at `width_start` times the searched half-width (the search's limbs
     // sit inside a shaded bar's).
@@ -202,7 +207,10 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
     let fit_shape = shape.is_none() || samples.other.is_some();
     let f = starts
         .iter()
-        .filter_map(|(sigma, theta)| fit(&samples, 0.0, limb, *sigma, *theta, fit_shape))
+        .filter_map(|(sigma, theta)| {
+            let (c0, w0) = start.unwrap_or((0.0, limb));
+            fit(&samples, c0, w0, *sigma, *theta, fit_shape)
+        })
         .min_by(|a, b| a.rms.total_cmp(&b.rms))
         .ok_or(StationReject::NoFit)?;
     // The search places the limbs where the gradient peaks, inside the silhouette of a

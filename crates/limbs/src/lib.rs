@@ -125,6 +125,18 @@ fn median(mut values: Vec<f64>) -> f64 {
     values.get(values.len() / 2).copied().unwrap_or(0.0)
 }
 
+/// A first-pass profile fit at a bar's station: the station's index, the fitted blur (px) and
+/// light angle (rad), the fitted width over the searched one and the fitted centre's offset
+/// from the searched one along the station's normal (px).
+#[derive(Clone, Copy, Debug)]
+struct FirstFit {
+    k: usize,
+    sigma: f64,
+    theta: f64,
+    ratio: f64,
+    centre: f64,
+}
+
 /// A straight line `y = a + b x` through points: Siegel's repeated-median line (for each
 /// point the median of its slopes to the others, the slope the median of those, then the
 /// median intercept: up to half the points may be outliers, at an end of the stretch too),
@@ -405,7 +417,7 @@ pub fn measure_photo_in(
         })
         .collect();
     // The median ratio of fitted to searched width over first-pass fits.
-    let width_ratio = |fits: &[(usize, f64, f64, f64)]| median(fits.iter().map(|f| f.3).collect());
+    let width_ratio = |fits: &[FirstFit]| median(fits.iter().map(|f| f.ratio).collect());
     // `partner_ratio`: fit a partner too close for half the floor beside the bar, its
     // searched width taken that many times (else such a station is crowded). Three stations
     // (`scout_places`) scout from 1 px of blur, the searched width and three light angles (the
@@ -433,7 +445,13 @@ pub fn measure_photo_in(
                 };
                 limb_pair(&photo, s, &how).ok().map(|p| {
                     let ratio = (p.points[1] - p.points[0]).norm() / (2.0 * s.half_width);
-                    (*k, p.sigma, p.theta, ratio)
+                    FirstFit {
+                        k: *k,
+                        sigma: p.sigma,
+                        theta: p.theta,
+                        ratio,
+                        centre: ((p.points[0] + p.points[1]) / 2.0 - s.centre).dot(&s.normal),
+                    }
                 })
             };
             let scout_at: Vec<usize> = scout_places(clear);
@@ -445,8 +463,8 @@ pub fn measure_photo_in(
             let (warm, width_start) = if scouts.len() >= 3 {
                 (
                     Some((
-                        median(scouts.iter().map(|f| f.1).collect()),
-                        median(scouts.iter().map(|f| f.2).collect()),
+                        median(scouts.iter().map(|f| f.sigma).collect()),
+                        median(scouts.iter().map(|f| f.theta).collect()),
                     )),
                     width_ratio(&scouts),
                 )
@@ -463,7 +481,7 @@ pub fn measure_photo_in(
                     // A station with no fit from the warm start has none from the three
                     // either (53 of 53 on ten sample photos: occluded, at a joint).
                     let fit = fit_at(c, warm, width_start)?;
-                    if (fit.2 - theta).abs() < 0.3 && (fit.1 / sigma - 1.0).abs() < 0.3 {
+                    if (fit.theta - theta).abs() < 0.3 && (fit.sigma / sigma - 1.0).abs() < 0.3 {
                         Some(fit)
                     } else {
                         fit_at(c, None, 1.0)
@@ -471,7 +489,7 @@ pub fn measure_photo_in(
                 })
                 .chain(scouts)
                 .collect();
-            fits.sort_by_key(|f| f.0);
+            fits.sort_by_key(|f| f.k);
             fits
         };
     let mut firsts: Vec<_> = clears.iter().map(|c| first_pass(c, 1.0, None)).collect();
@@ -480,7 +498,7 @@ pub fn measure_photo_in(
     // where 1 px was taken; and a third with the partner fitted beside it where the floor
     // between them is narrower still, the partner's width scaled by the other bars' median
     // ratio.
-    let blurs: Vec<f64> = firsts.iter().flatten().map(|f| f.1).collect();
+    let blurs: Vec<f64> = firsts.iter().flatten().map(|f| f.sigma).collect();
     if blurs.len() >= 3 {
         let blur = median(blurs).min(1.0);
         let ratio = width_ratio(&firsts.concat());
@@ -557,19 +575,35 @@ pub fn measure_photo_in(
         // The bar's blur (one value) and light angle (it turns along the bar with the viewing
         // direction: a robust straight line over the stations), then every station with
         // those held.
-        let sigma = median(first.iter().map(|f| f.1).collect());
+        let sigma = median(first.iter().map(|f| f.sigma).collect());
         // A station whose blur disagrees with the bar's is no clean profile (a joint, an
         // occluder, the photo's edge): its light angle is left out too (seed 21's
         // legs/0001.png leg 3 +1 had one at σ 3.1 px among 0.72–0.78, its angle −0.13 rad
         // among 0.00 ± 0.01, at the end of the bar where it tilted the angle's line).
-        let spread = median(first.iter().map(|f| (f.1 - sigma).abs()).collect()) * 1.4826;
+        let spread = median(first.iter().map(|f| (f.sigma - sigma).abs()).collect()) * 1.4826;
         let limit = (3.0 * spread).max(0.15 * sigma);
         let angles: Vec<(f64, f64)> = first
             .iter()
-            .filter(|f| (f.1 - sigma).abs() <= limit)
-            .map(|f| (f.0 as f64, f.2))
+            .filter(|f| (f.sigma - sigma).abs() <= limit)
+            .map(|f| (f.k as f64, f.theta))
             .collect();
         let theta_at = robust_line(&angles);
+        // Each held fit starts where the first pass's limbs run (robust lines along the bar of
+        // their centre's offset from the searched one and of their width ratio), not where the
+        // search put the station: from the search's place (its limbs where the gradient peaks,
+        // its offsets on a 0.25-px grid) seed 31's legs/0014.png leg 2 ended on something else,
+        // both bars left out by the prior's gate; from the first pass's, they are found (limbs
+        // +0.03 and −0.00 px), the sample's tilt RMS 0.075 → 0.055°, and the held fits take
+        // 2.9 projections instead of 3.4.
+        let along = |value: fn(&FirstFit) -> f64| {
+            robust_line(
+                &first
+                    .iter()
+                    .map(|f| (f.k as f64, value(f)))
+                    .collect::<Vec<_>>(),
+            )
+        };
+        let (centre_at, ratio_at) = (along(|f| f.centre), along(|f| f.ratio));
         // The held fits start from the first pass's width (the search places the limbs where
         // the gradient peaks, inside a shaded bar's silhouette).
         let ratio = width_ratio(first);
@@ -584,6 +618,7 @@ pub fn measure_photo_in(
                 let how = StationFit {
                     shape: Some((sigma, theta_at(*k as f64))),
                     width_start: ratio,
+                    start: Some((centre_at(*k as f64), ratio_at(*k as f64) * s.half_width)),
                     partner: beside.map(|b| b.partner(partner_ratio)),
                     ..StationFit::default()
                 };
