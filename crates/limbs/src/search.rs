@@ -368,86 +368,163 @@ impl Phases {
         (&self.dx[at..at + len], &self.dy[at..at + len])
     }
 
-    /// The whole-photo score, `Σ_bars |Σ_limb points g(p + d)·v|`, for every shift
-    /// `d = (i − n, k − n)·cells·step` (image px) with `i, k` in `0..=2n` (index
-    /// `i·(2n + 1) + k`, `k` fastest), given each bar's limb points `p` (image px) and signed
-    /// normals `v`, on the grid of `step` px that these phases split. Every shift of a point
-    /// reads the grid at the same fractions, so the bilinear weights are computed once per
-    /// point; a grid point outside (or on the last row or column) adds nothing.
+    /// The whole-photo score (see [`ShiftedPoint`]) on the grid these phases split, for
+    /// shifts by multiples of their `cells`: each point's shifts along `y` read as contiguous
+    /// runs.
     fn shifted_scores(
         &self,
         bars: &[Vec<(Vector2<f64>, Vector2<f64>)>],
         n: usize,
         step: usize,
     ) -> Vec<f64> {
-        let cells = self.cells as i64;
         let side = 2 * n + 1;
-        let mut total = vec![0.0; side * side];
-        let mut bar = vec![0.0f64; side * side];
         let mut run = vec![0.0f32; side];
-        let (width, height) = (self.width as i64, self.height as i64);
-        // The shifts `i` (or `k`) whose base cell `z0 + i·cells` lies in `0..=len − 2`.
-        let valid = |z0: i64, len: i64| -> std::ops::Range<usize> {
-            let first = if z0 >= 0 {
-                0
-            } else {
-                (-z0 + cells - 1) / cells
-            };
-            let last = if z0 > len - 2 {
-                -1
-            } else {
-                (len - 2 - z0) / cells
-            };
-            let end = (last + 1).clamp(0, side as i64);
-            first.min(end) as usize..end as usize
-        };
-        for points in bars {
-            bar.iter_mut().for_each(|v| *v = 0.0);
-            for (p, v) in points {
-                let q = p / step as f64 - Vector2::repeat((n as i64 * cells) as f64);
-                let (x0, y0) = (q.x.floor(), q.y.floor());
-                let (a, b) = ((q.x - x0) as f32, (q.y - y0) as f32);
-                let (x0, y0) = (x0 as i64, y0 as i64);
-                let (is, ks) = (valid(x0, width), valid(y0, height));
-                if is.is_empty() || ks.is_empty() {
-                    continue;
+        let grid = (self.width, self.height, step, self.cells);
+        shifted_sums(bars, n, grid, |point, bar| {
+            let ShiftedPoint { x0, y0, wx, wy, .. } = *point;
+            let (ks, len) = (point.ks.clone(), point.ks.len());
+            for i in point.is.clone() {
+                let x = (x0 + (i * self.cells) as i64) as usize;
+                let y = (y0 + (ks.start * self.cells) as i64) as usize;
+                let [(x00, y00), (x01, y01), (x10, y10), (x11, y11)] =
+                    [(0, 0), (0, 1), (1, 0), (1, 1)].map(|(dx, dy)| self.run(x + dx, y + dy, len));
+                // All of one length: the loop without bounds checks, vectorized.
+                let out = &mut run[..len];
+                let [x00, y00, x01, y01, x10, y10, x11, y11] =
+                    [x00, y00, x01, y01, x10, y10, x11, y11].map(|r| &r[..len]);
+                for (j, o) in out.iter_mut().enumerate() {
+                    *o = wx[0] * x00[j]
+                        + wy[0] * y00[j]
+                        + wx[1] * x01[j]
+                        + wy[1] * y01[j]
+                        + wx[2] * x10[j]
+                        + wy[2] * y10[j]
+                        + wx[3] * x11[j]
+                        + wy[3] * y11[j];
                 }
-                let (vx, vy) = (v.x as f32, v.y as f32);
-                // Each neighbour's weight times the normal's components.
-                let weights = [(1.0 - a) * (1.0 - b), (1.0 - a) * b, a * (1.0 - b), a * b];
-                let (wx, wy) = (weights.map(|w| w * vx), weights.map(|w| w * vy));
-                let len = ks.len();
-                for i in is {
-                    let x = (x0 + i as i64 * cells) as usize;
-                    let y = (y0 + ks.start as i64 * cells) as usize;
-                    let [(x00, y00), (x01, y01), (x10, y10), (x11, y11)] =
-                        [(0, 0), (0, 1), (1, 0), (1, 1)]
-                            .map(|(dx, dy)| self.run(x + dx, y + dy, len));
-                    // All of one length: the loop without bounds checks, vectorized.
-                    let out = &mut run[..len];
-                    let [x00, y00, x01, y01, x10, y10, x11, y11] =
-                        [x00, y00, x01, y01, x10, y10, x11, y11].map(|r| &r[..len]);
-                    for (j, o) in out.iter_mut().enumerate() {
-                        *o = wx[0] * x00[j]
-                            + wy[0] * y00[j]
-                            + wx[1] * x01[j]
-                            + wy[1] * y01[j]
-                            + wx[2] * x10[j]
-                            + wy[2] * y10[j]
-                            + wx[3] * x11[j]
-                            + wy[3] * y11[j];
-                    }
-                    for (t, o) in bar[i * side + ks.start..].iter_mut().zip(out.iter()) {
-                        *t += *o as f64;
-                    }
+                for (t, o) in bar[i * side + ks.start..].iter_mut().zip(out.iter()) {
+                    *t += *o as f64;
                 }
             }
-            for (t, b) in total.iter_mut().zip(&bar) {
-                *t += b.abs();
-            }
-        }
-        total
+        })
     }
+}
+
+impl Gradient {
+    /// The whole-photo score (see [`ShiftedPoint`]) for shifts by multiples of `cells` of
+    /// this gradient's grid cells, read from the grid directly: for a few shifts (the
+    /// whole-photo stage's last step), where splitting the grid by phases would cost more
+    /// than it saves.
+    fn shifted_scores(
+        &self,
+        bars: &[Vec<(Vector2<f64>, Vector2<f64>)>],
+        n: usize,
+        cells: usize,
+    ) -> Vec<f64> {
+        let side = 2 * n + 1;
+        let w = self.width;
+        let grid = (self.width, self.height, self.step, cells);
+        shifted_sums(bars, n, grid, |point, bar| {
+            let ShiftedPoint { x0, y0, wx, wy, .. } = *point;
+            for i in point.is.clone() {
+                for k in point.ks.clone() {
+                    let x = (x0 + (i * cells) as i64) as usize;
+                    let y = (y0 + (k * cells) as i64) as usize;
+                    let at = y * w + x;
+                    let cell = [
+                        self.g[at],
+                        self.g[at + 1],
+                        self.g[at + w],
+                        self.g[at + w + 1],
+                    ];
+                    // `wx`, `wy` are in the order (0, 0), (0, 1), (1, 0), (1, 1) in (x, y).
+                    let [g00, g10, g01, g11] = cell;
+                    bar[i * side + k] += (wx[0] * g00[0]
+                        + wy[0] * g00[1]
+                        + wx[1] * g01[0]
+                        + wy[1] * g01[1]
+                        + wx[2] * g10[0]
+                        + wy[2] * g10[1]
+                        + wx[3] * g11[0]
+                        + wy[3] * g11[1]) as f64;
+                }
+            }
+        })
+    }
+}
+
+/// One limb point of the whole-photo score `Σ_bars |Σ_limb points g(p + d)·v|`, taken for
+/// every shift `d = (i − n, k − n)·cells` grid cells with `i, k` in `0..=2n` (index
+/// `i·(2n + 1) + k`, `k` fastest): every shift reads the grid at the same fractions, so the
+/// bilinear weights are computed once per point. Its base cell (the grid point below and left
+/// of `p` at the first shift), the four neighbours' weights times the normal's components (in
+/// the order `(0, 0), (0, 1), (1, 0), (1, 1)` in `(x, y)`), and the shifts `i` and `k` whose
+/// cells lie inside the grid (a cell outside, or on the last row or column, adds nothing).
+struct ShiftedPoint {
+    x0: i64,
+    y0: i64,
+    wx: [f32; 4],
+    wy: [f32; 4],
+    is: std::ops::Range<usize>,
+    ks: std::ops::Range<usize>,
+}
+
+/// The whole-photo scores of `bars` (each bar's limb points `p` in image px and signed normals
+/// `v`) for the `(2n + 1)²` shifts on a grid `(width, height, step px, cells per shift)`:
+/// `add(point, bar)` adds one point's terms to its bar's sums for the shifts it reaches.
+fn shifted_sums(
+    bars: &[Vec<(Vector2<f64>, Vector2<f64>)>],
+    n: usize,
+    (width, height, step, cells): (usize, usize, usize, usize),
+    mut add: impl FnMut(&ShiftedPoint, &mut [f64]),
+) -> Vec<f64> {
+    let side = 2 * n + 1;
+    let cells = cells as i64;
+    let mut total = vec![0.0; side * side];
+    let mut bar = vec![0.0f64; side * side];
+    // The shifts whose base cell `z0 + i·cells` lies in `0..=len − 2`.
+    let valid = |z0: i64, len: i64| -> std::ops::Range<usize> {
+        let first = if z0 >= 0 {
+            0
+        } else {
+            (-z0 + cells - 1) / cells
+        };
+        let last = if z0 > len - 2 {
+            -1
+        } else {
+            (len - 2 - z0) / cells
+        };
+        let end = (last + 1).clamp(0, side as i64);
+        first.min(end) as usize..end as usize
+    };
+    for points in bars {
+        bar.iter_mut().for_each(|v| *v = 0.0);
+        for (p, v) in points {
+            let q = p / step as f64 - Vector2::repeat((n as i64 * cells) as f64);
+            let (x0, y0) = (q.x.floor(), q.y.floor());
+            let (a, b) = ((q.x - x0) as f32, (q.y - y0) as f32);
+            let (x0, y0) = (x0 as i64, y0 as i64);
+            let (is, ks) = (valid(x0, width as i64), valid(y0, height as i64));
+            if is.is_empty() || ks.is_empty() {
+                continue;
+            }
+            let (vx, vy) = (v.x as f32, v.y as f32);
+            let weights = [(1.0 - a) * (1.0 - b), (1.0 - a) * b, a * (1.0 - b), a * b];
+            let point = ShiftedPoint {
+                x0,
+                y0,
+                wx: weights.map(|w| w * vx),
+                wy: weights.map(|w| w * vy),
+                is,
+                ks,
+            };
+            add(&point, &mut bar);
+        }
+        for (t, b) in total.iter_mut().zip(&bar) {
+            *t += b.abs();
+        }
+    }
+    total
 }
 
 /// Search ranges of the coarse stages.
@@ -648,19 +725,30 @@ pub fn locate(
         }
     }
     let coarse_best = best.1;
+    // Each rotation's 1-px shifts at once, whole cells of the fine gradient.
     let mut best = (f64::NEG_INFINITY, coarse_best);
     for r in -4..=4 {
-        for i in -3..=3 {
-            for k in -3..=3 {
-                let m = Move {
-                    angle: coarse_best.angle + (r as f64 * 0.25).to_radians(),
-                    shift: coarse_best.shift + Vector2::new(i as f64, k as f64),
-                    ..coarse_best
-                };
-                let score = total(fine, &m, 6);
-                if score > best.0 {
-                    best = (score, m);
-                }
+        let turned = Move {
+            angle: coarse_best.angle + (r as f64 * 0.25).to_radians(),
+            ..coarse_best
+        };
+        let rotation = Rotation2::new(turned.angle);
+        let limbs: Vec<Vec<(Vector2<f64>, Vector2<f64>)>> = bars
+            .iter()
+            .map(|stations| {
+                stations
+                    .iter()
+                    .step_by(6)
+                    .flat_map(|s| limb_points(&turned.apply(s, &rotation)))
+                    .collect()
+            })
+            .collect();
+        let scores = fine.shifted_scores(&limbs, 3, 1);
+        for (index, &score) in scores.iter().enumerate() {
+            if score > best.0 {
+                let (i, k) = ((index / 7) as f64 - 3.0, (index % 7) as f64 - 3.0);
+                let shift = coarse_best.shift + Vector2::new(i, k);
+                best = (score, Move { shift, ..turned });
             }
         }
     }
@@ -1111,6 +1199,27 @@ mod tests {
         let mut phases = Phases::default();
         phases.update(&gradient, 3);
         let scores = phases.shifted_scores(&limbs, n, 2);
+        // Read directly from the grid, the same.
+        let direct = gradient.shifted_scores(&limbs, n, 3);
+        assert!(scores
+            .iter()
+            .zip(&direct)
+            .all(|(a, b)| (a - b).abs() <= 1e-9 * (1.0 + a.abs())));
+        // And on a full grid, shifts of one pixel (the whole-photo stage's last step).
+        let fine = Gradient::new(&image, width, height, 1.0, 1);
+        let ones = fine.shifted_scores(&limbs, 3, 1);
+        let largest = ones.iter().copied().fold(0.0, f64::max);
+        for (index, got) in ones.iter().enumerate() {
+            let m = Move {
+                shift: Vector2::new((index / 7) as f64 - 3.0, (index % 7) as f64 - 3.0),
+                ..Move::identity()
+            };
+            let expected: f64 = bars.iter().map(|b| fine.moved_score(b, &m, 1)).sum();
+            assert!(
+                (got - expected).abs() <= 1e-6 * largest,
+                "{index}: {got} vs {expected}"
+            );
+        }
         // Something to compare: the bars score, and differently under different shifts.
         let highest = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let lowest = scores.iter().copied().fold(f64::INFINITY, f64::min);
