@@ -294,6 +294,21 @@ impl Gradient {
             .abs()
     }
 
+    /// [`Gradient::moved_score`] of the stations moved by `m` and then by each of `offsets`
+    /// along `direction` (each station moved once for all the offsets).
+    fn offset_scores(
+        &self,
+        stations: &[Station],
+        m: &Move,
+        step: usize,
+        direction: Vector2<f64>,
+        offsets: &[f64],
+    ) -> Vec<f64> {
+        let mut sums = vec![0.0; offsets.len()];
+        self.offset_sums(stations, m, step, direction, offsets, &mut sums);
+        sums.iter().map(|s| s.abs()).collect()
+    }
+
     /// The signed station sums of [`Gradient::moved_score`] (before its magnitude) for the
     /// stations moved by `m` and then by each of `offsets` along `direction`, into `sums`:
     /// each station moved once for all the offsets.
@@ -854,31 +869,43 @@ pub fn locate(
             .collect();
         let mut best = (f64::NEG_INFINITY, Vec::new());
         for r in -4..=4 {
-            let turned = |o: i32, width: f64| Move {
+            let turned = |width: f64| Move {
                 pivot,
                 angle: (r as f64 * 0.25).to_radians(),
-                shift: normal * o as f64,
                 width,
                 ..Move::identity()
             };
+            // A bar's scores at whole-pixel offsets across the leg, its stations moved once.
+            let scores = |stations: &[Station], width: f64, offsets: &[i32]| {
+                let px: Vec<f64> = offsets.iter().map(|&o| o as f64).collect();
+                fine.offset_scores(stations, &turned(width), 4, normal, &px)
+            };
             // Each bar's best offset at the searched width first; the other widths only
             // within 2 px of it.
+            let all: Vec<i32> = (-8..=8).collect();
             let centre_offsets: Vec<i32> = started
                 .iter()
                 .map(|stations| {
-                    best_offset(-8..=8, |o| fine.moved_score(stations, &turned(o, 1.0), 4))
+                    let at = scores(stations, 1.0, &all);
+                    best_offset(-8..=8, |o| at[(o + 8) as usize])
                 })
                 .collect();
             for width in [0.7, 0.8, 0.9, 1.0, 1.1, 1.22, 1.35] {
                 let mut total = 0.0;
                 let mut moves = Vec::with_capacity(started.len());
                 for (stations, &o0) in started.iter().zip(&centre_offsets) {
+                    let near: Vec<i32> = ((o0 - 2).max(-8)..=(o0 + 2).min(8)).collect();
                     let mut bar_best = (f64::NEG_INFINITY, Move::identity());
-                    for o in (o0 - 2).max(-8)..=(o0 + 2).min(8) {
-                        let m = turned(o, width);
-                        let score = fine.moved_score(stations, &m, 4);
+                    for (&o, score) in near.iter().zip(scores(stations, width, &near)) {
                         if score > bar_best.0 {
-                            bar_best = (score, m);
+                            let shift = normal * o as f64;
+                            bar_best = (
+                                score,
+                                Move {
+                                    shift,
+                                    ..turned(width)
+                                },
+                            );
                         }
                     }
                     total += bar_best.0;
@@ -914,36 +941,49 @@ pub fn locate(
             width,
             ..Move::identity()
         };
+        // A bar's scores at offsets (px) across it, its stations moved once for them all.
+        let scores = |angle_deg: f64, width: f64, step: usize, offsets: &[f64]| {
+            fine.offset_scores(stations, &bar(angle_deg, 0.0, width), step, normal, offsets)
+        };
         let mut best = (f64::NEG_INFINITY, (0.0, 0.0, 1.0));
         for r in -4..=4 {
+            let angle = r as f64 * 0.25;
             // The offsets at the searched width first; the other widths within one offset
             // step of the best.
-            let o0 = best_offset(-4..=4, |o| {
-                fine.moved_score(stations, &bar(r as f64 * 0.25, o as f64 * 0.75, 1.0), 4)
-            });
-            for o in (o0 - 1).max(-4)..=(o0 + 1).min(4) {
-                for w in -3..=3 {
-                    let p = (r as f64 * 0.25, o as f64 * 0.75, 1.0 + w as f64 * 0.05);
-                    let score = fine.moved_score(stations, &bar(p.0, p.1, p.2), 4);
-                    if score > best.0 {
-                        best = (score, p);
+            let all: Vec<f64> = (-4..=4).map(|o| o as f64 * 0.75).collect();
+            let at = scores(angle, 1.0, 4, &all);
+            let o0 = best_offset(-4..=4, |o| at[(o + 4) as usize]);
+            let near: Vec<f64> = ((o0 - 1).max(-4)..=(o0 + 1).min(4))
+                .map(|o| o as f64 * 0.75)
+                .collect();
+            let widths: Vec<f64> = (-3..=3).map(|w| 1.0 + w as f64 * 0.05).collect();
+            let by_width: Vec<Vec<f64>> =
+                widths.iter().map(|&w| scores(angle, w, 4, &near)).collect();
+            for (j, &offset) in near.iter().enumerate() {
+                for (&width, at) in widths.iter().zip(&by_width) {
+                    if at[j] > best.0 {
+                        best = (at[j], (angle, offset, width));
                     }
                 }
             }
         }
         let (r0, o0, w0) = best.1;
         let mut best = (f64::NEG_INFINITY, Move::identity());
+        let steps: Vec<f64> = (-2..=2).map(|o| o as f64 * 0.25).collect();
         for r in -2..=2 {
-            for o in -2..=2 {
-                for w in -1..=1 {
-                    let m = bar(
-                        r0 + r as f64 * 0.1,
-                        o0 + o as f64 * 0.25,
-                        w0 + w as f64 * 0.05,
-                    );
-                    let score = fine.moved_score(stations, &m, 1);
-                    if score > best.0 {
-                        best = (score, m);
+            let angle = r0 + r as f64 * 0.1;
+            let widths: Vec<f64> = (-1..=1).map(|w| w0 + w as f64 * 0.05).collect();
+            let by_width: Vec<Vec<f64>> = widths
+                .iter()
+                .map(|&w| {
+                    let m = bar(angle, o0, w);
+                    fine.offset_scores(stations, &m, 1, normal, &steps)
+                })
+                .collect();
+            for (j, &step) in steps.iter().enumerate() {
+                for (&width, at) in widths.iter().zip(&by_width) {
+                    if at[j] > best.0 {
+                        best = (at[j], bar(angle, o0 + step, width));
                     }
                 }
             }
