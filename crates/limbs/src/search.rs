@@ -120,7 +120,8 @@ impl Gradient {
         Vector2::new(mix(0) as f64, mix(1) as f64)
     }
 
-    /// The two-limb score of one station.
+    /// The two-limb score of one station (the tests' reference).
+    #[cfg(test)]
     fn station_score(&self, s: &Station) -> f64 {
         limb_points(s).iter().map(|(p, v)| self.at(*p).dot(v)).sum()
     }
@@ -282,8 +283,10 @@ fn moved(stations: &[Station], m: &Move) -> Vec<Station> {
 }
 
 impl Gradient {
-    /// |Σ station scores| of a bar's stations moved by `m`, every `step`-th station; only the
-    /// stations scored are moved (the search evaluates tens of thousands of moves per photo).
+    /// |Σ station scores| of a bar's stations moved by `m`, every `step`-th station: the score
+    /// the search's shortcuts ([`Gradient::offset_scores`], the shifted scores) are tested
+    /// against.
+    #[cfg(test)]
     fn moved_score(&self, stations: &[Station], m: &Move, step: usize) -> f64 {
         let rotation = Rotation2::new(m.angle);
         stations
@@ -294,8 +297,9 @@ impl Gradient {
             .abs()
     }
 
-    /// [`Gradient::moved_score`] of the stations moved by `m` and then by each of `offsets`
-    /// along `direction` (each station moved once for all the offsets).
+    /// The bar score (|Σ station scores|) of the stations moved by `m` and then by each of
+    /// `offsets` along `direction`, at every `step`-th station (each station moved once for
+    /// all the offsets).
     fn offset_scores(
         &self,
         stations: &[Station],
@@ -309,7 +313,7 @@ impl Gradient {
         sums.iter().map(|s| s.abs()).collect()
     }
 
-    /// The signed station sums of [`Gradient::moved_score`] (before its magnitude) for the
+    /// The signed sums of station scores (the bar score before its magnitude) for the
     /// stations moved by `m` and then by each of `offsets` along `direction`, into `sums`:
     /// each station moved once for all the offsets.
     fn offset_sums(
@@ -689,8 +693,19 @@ pub fn locate(
     //    station; 3 px and 0.5° around the best maxima on the broad one, every 6th; 1 px and
     //    0.25° around the best on the fine one, every 6th (every 3rd found the same bars on
     //    nine renders: stage 2 places each leg again).
-    let total = |g: &Gradient, m: &Move, step: usize| -> f64 {
-        bars.iter().map(|s| g.moved_score(s, m, step)).sum()
+    // Every bar's limb points and signed normals at every `step`-th station, moved by `m`:
+    // what the shifted scores take.
+    let limbs_moved = |m: &Move, step: usize| -> Vec<Vec<(Vector2<f64>, Vector2<f64>)>> {
+        let rotation = Rotation2::new(m.angle);
+        bars.iter()
+            .map(|stations| {
+                stations
+                    .iter()
+                    .step_by(step)
+                    .flat_map(|s| limb_points(&m.apply(s, &rotation)))
+                    .collect()
+            })
+            .collect()
     };
     let whole = |angle_deg: f64, shift: Vector2<f64>| Move {
         pivot: image_centre,
@@ -710,31 +725,21 @@ pub fn locate(
     // Each rotation's shifts at once: whole grid cells of the coarse gradient.
     let mut scores = Vec::with_capacity(shape.iter().product());
     for r in 0..shape[0] {
-        let rotated = whole(r as f64 - n_rot as f64, Vector2::zeros());
-        let rotation = Rotation2::new(rotated.angle);
-        let limbs: Vec<Vec<(Vector2<f64>, Vector2<f64>)>> = bars
-            .iter()
-            .map(|stations| {
-                stations
-                    .iter()
-                    .step_by(12)
-                    .flat_map(|s| limb_points(&rotated.apply(s, &rotation)))
-                    .collect()
-            })
-            .collect();
+        let limbs = limbs_moved(&whole(r as f64 - n_rot as f64, Vector2::zeros()), 12);
         scores.extend(coarse_phases.shifted_scores(&limbs, n_shift, coarse.step));
     }
+    // Around each maximum, each rotation's 3-px shifts at once (3 cells of the broad
+    // gradient).
     let mut best = (f64::NEG_INFINITY, Move::identity());
     for c in grid_maxima(shape, &scores, CANDIDATES) {
         let (angle, shift) = at(c);
         for dr in [-0.5, 0.0, 0.5] {
-            for di in [-3.0, 0.0, 3.0] {
-                for dk in [-3.0, 0.0, 3.0] {
-                    let m = whole(angle + dr, shift + Vector2::new(di, dk));
-                    let score = total(broad, &m, 6);
-                    if score > best.0 {
-                        best = (score, m);
-                    }
+            let m = whole(angle + dr, shift);
+            let scores = broad.shifted_scores(&limbs_moved(&m, 6), 1, 3);
+            for (index, &score) in scores.iter().enumerate() {
+                if score > best.0 {
+                    let (i, k) = ((index / 3) as f64 - 1.0, (index % 3) as f64 - 1.0);
+                    best = (score, whole(angle + dr, shift + Vector2::new(i, k) * 3.0));
                 }
             }
         }
@@ -747,18 +752,7 @@ pub fn locate(
             angle: coarse_best.angle + (r as f64 * 0.25).to_radians(),
             ..coarse_best
         };
-        let rotation = Rotation2::new(turned.angle);
-        let limbs: Vec<Vec<(Vector2<f64>, Vector2<f64>)>> = bars
-            .iter()
-            .map(|stations| {
-                stations
-                    .iter()
-                    .step_by(6)
-                    .flat_map(|s| limb_points(&turned.apply(s, &rotation)))
-                    .collect()
-            })
-            .collect();
-        let scores = fine.shifted_scores(&limbs, 3, 1);
+        let scores = fine.shifted_scores(&limbs_moved(&turned, 6), 3, 1);
         for (index, &score) in scores.iter().enumerate() {
             if score > best.0 {
                 let (i, k) = ((index / 7) as f64 - 3.0, (index % 7) as f64 - 3.0);
@@ -792,13 +786,6 @@ pub fn locate(
             continue;
         }
         let normal = mean_normal.normalize();
-        let leg_score = |g: &Gradient, p: &LegMove, step: usize| -> f64 {
-            let m = p.apply(pivot, normal);
-            members
-                .iter()
-                .map(|&b| g.moved_score(&placed[b], &m, step))
-                .sum()
-        };
         let n_off = (range.leg_offset_px / 6.0).round().max(0.0) as usize;
         let n_rot = range.leg_rotation_deg.round().max(0.0) as usize;
         let factors = [0.85, 1.0, 1.15];
@@ -833,21 +820,41 @@ pub fn locate(
                 }
             }
         }
+        // Around each maximum, the three offsets of each rotation, spacing and width at once.
+        let d_offs = [-3.0, 0.0, 3.0];
         for c in grid_maxima(shape, &scores, CANDIDATES) {
             let start = at(c);
             for dr in [-0.5, 0.0, 0.5] {
-                for d_off in [-3.0, 0.0, 3.0] {
-                    for spacing in factors {
-                        for width in widths {
-                            let p = LegMove {
-                                angle_deg: start.angle_deg + dr,
-                                offset: start.offset + d_off,
-                                spacing,
-                                width,
-                            };
-                            let score = leg_score(broad, &p, 6);
-                            if score > best.0 {
-                                best = (score, p);
+                // [spacing][width][offset]
+                let mut at_offsets = [[[0.0; 3]; 3]; 3];
+                for (i, &spacing) in factors.iter().enumerate() {
+                    for (j, &width) in widths.iter().enumerate() {
+                        let p = LegMove {
+                            angle_deg: start.angle_deg + dr,
+                            offset: start.offset,
+                            spacing,
+                            width,
+                        };
+                        let m = p.apply(pivot, normal);
+                        for &b in &members {
+                            let scores = broad.offset_scores(&placed[b], &m, 6, normal, &d_offs);
+                            for (total, score) in at_offsets[i][j].iter_mut().zip(scores) {
+                                *total += score;
+                            }
+                        }
+                    }
+                }
+                for (k, &d_off) in d_offs.iter().enumerate() {
+                    for (i, &spacing) in factors.iter().enumerate() {
+                        for (j, &width) in widths.iter().enumerate() {
+                            if at_offsets[i][j][k] > best.0 {
+                                let p = LegMove {
+                                    angle_deg: start.angle_deg + dr,
+                                    offset: start.offset + d_off,
+                                    spacing,
+                                    width,
+                                };
+                                best = (at_offsets[i][j][k], p);
                             }
                         }
                     }
