@@ -223,16 +223,35 @@ fn clear_stations<'a>(
     located: &'a [Vec<Station>],
 ) -> Vec<(usize, &'a Station, Option<Beside>)> {
     let partner = partner_of(predicted, b).filter(|&o| !located[o].is_empty());
+    // Each bar's bounding box of its station centres: a station farther from the box than the
+    // room it needs is farther from the bar (most are; the polyline's distance was 3 % of the
+    // limb stage).
+    let boxes: Vec<[Vector2<f64>; 2]> = located
+        .iter()
+        .map(|stations| {
+            stations.iter().fold(
+                [
+                    Vector2::repeat(f64::INFINITY),
+                    Vector2::repeat(f64::NEG_INFINITY),
+                ],
+                |[low, high], s| [low.inf(&s.centre), high.sup(&s.centre)],
+            )
+        })
+        .collect();
+    let box_distance = |p: &Vector2<f64>, [low, high]: &[Vector2<f64>; 2]| {
+        (low - p).sup(&(p - high)).sup(&Vector2::zeros()).norm()
+    };
     located[b]
         .iter()
         .enumerate()
         .filter(|(_, s)| {
             located.iter().enumerate().all(|(o, other)| {
-                o == b
-                    || Some(o) == partner
-                    || other.is_empty()
-                    || distance_to_bar(&s.centre, other)
-                        > s.half_width + other[other.len() / 2].half_width + 8.0
+                if o == b || Some(o) == partner || other.is_empty() {
+                    return true;
+                }
+                let room = s.half_width + other[other.len() / 2].half_width + 8.0;
+                box_distance(&s.centre, &boxes[o]) > room
+                    || distance_to_bar(&s.centre, other) > room
             })
         })
         .map(|(k, s)| {
@@ -786,6 +805,74 @@ pub fn measure_photo_in(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A bar crossed by another leg's bar keeps the stations away from the crossing (by the
+    /// polyline's distance, the bounding boxes only a shortcut), and a far bar takes none.
+    #[test]
+    fn stations_near_another_legs_bar_are_not_clear() {
+        let bar = |leg: usize, side: Side, from: Vector2<f64>, to: Vector2<f64>| {
+            let along = (to - from).normalize();
+            BarPrediction {
+                leg,
+                side,
+                top_in_cam: nalgebra::Point3::origin(),
+                u_in_cam: Vector3::z(),
+                stations: (0..=40)
+                    .map(|k| Station {
+                        s: k as f64,
+                        centre: from + (to - from) * (k as f64 / 40.0),
+                        normal: Vector2::new(-along.y, along.x),
+                        half_width: 5.0,
+                    })
+                    .collect(),
+            }
+        };
+        let predicted = vec![
+            bar(
+                0,
+                Side::Plus,
+                Vector2::new(100.0, 100.0),
+                Vector2::new(500.0, 300.0),
+            ),
+            bar(
+                0,
+                Side::Minus,
+                Vector2::new(100.0, 130.0),
+                Vector2::new(500.0, 330.0),
+            ),
+            // Across the first bar at (300, 200), at an angle.
+            bar(
+                1,
+                Side::Plus,
+                Vector2::new(250.0, 50.0),
+                Vector2::new(350.0, 350.0),
+            ),
+            // Far from both.
+            bar(
+                2,
+                Side::Plus,
+                Vector2::new(700.0, 600.0),
+                Vector2::new(900.0, 700.0),
+            ),
+        ];
+        let located: Vec<Vec<Station>> = predicted.iter().map(|p| p.stations.clone()).collect();
+        let clear = clear_stations(0, &predicted, &located);
+        let kept: Vec<usize> = clear.iter().map(|c| c.0).collect();
+        let expected: Vec<usize> = (0..=40)
+            .filter(|&k| {
+                let centre = located[0][k].centre;
+                [2, 3]
+                    .iter()
+                    .all(|&o| distance_to_bar(&centre, &located[o]) > 5.0 + 5.0 + 8.0)
+            })
+            .collect();
+        assert_eq!(kept, expected);
+        // The crossing takes the stations around the middle, and only those.
+        assert!(!kept.contains(&20) && kept.contains(&0) && kept.contains(&40));
+        assert!(kept.len() > 30 && kept.len() < 40, "{kept:?}");
+        // Each with its partner beside it, on the side it lies.
+        assert!(clear.iter().all(|c| c.2.is_some_and(|b| b.side == 1)));
+    }
 
     #[test]
     fn the_scouts_sit_by_place_and_one_crossing_moves_only_its_own() {
