@@ -160,12 +160,10 @@ fn every_step(
     out: &mut Vec<f32>,
 ) -> (usize, usize) {
     out.clear();
-    out.extend(
-        image
-            .chunks_exact(width)
-            .step_by(step)
-            .flat_map(|row| row.iter().step_by(step)),
-    );
+    // Row by row (one flattened iterator over all rows was 38 instructions a pixel).
+    for row in image.chunks_exact(width).step_by(step) {
+        out.extend(row.iter().step_by(step));
+    }
     (width.div_ceil(step), height.div_ceil(step))
 }
 
