@@ -37,8 +37,10 @@ impl Normal {
     /// 7.1.26, `e^{−x²}` times a polynomial in `1/(1 + p x)` (absolute error below 7.5e-8 in
     /// `Φ`: enough for a profile model).
     fn at(z: f64) -> Normal {
-        // Beyond 9: Φ is 0 or 1 and φ 0 to 1e-18 (most samples are that far from one limb).
-        if z.abs() > 9.0 {
+        // Beyond 6.5: Φ is 0 or 1 to 4e-11 and φ 0 to 2e-10 (a grey level's 1e-8 at the
+        // amplitudes of a photo; most samples are that far from one of the limbs, 5 px at
+        // 0.75 px of blur).
+        if z.abs() > 6.5 {
             return Normal {
                 z,
                 cdf: if z < 0.0 { 0.0 } else { 1.0 },
@@ -296,13 +298,17 @@ impl Sliver {
     /// `∫_{−1}^{ξa} √(1 − ξ²) φ((t − ξ)/s)/s dξ` and its slopes in `t` and `s` (the kernel's:
     /// `∂K/∂t = −z K / s`, `∂K/∂s = (z² − 1) K / s` with `z = (t − ξ)/s`).
     fn at(&self, t: f64) -> [f64; 3] {
-        // Nothing to integrate, or the kernel is more than 7 widths from the sliver.
-        if self.len == 0 || t > self.xi_a + 7.0 * self.s || t < -1.0 - 7.0 * self.s {
+        // Nothing to integrate, or the kernel is more than 6.5 widths from the sliver.
+        if self.len == 0 || t > self.xi_a + 6.5 * self.s || t < -1.0 - 6.5 * self.s {
             return [0.0; 3];
         }
         let mut sum = [0.0; 3];
         for j in 0..self.len {
             let z = (t - self.xi[j]) * self.inv_s;
+            // A node more than 6.5 kernel widths away adds its weight's 7e-10 or less.
+            if z.abs() > 6.5 {
+                continue;
+            }
             let kernel = self.weight[j] * (-0.5 * z * z).exp();
             sum[0] += kernel;
             sum[1] -= kernel * z;
