@@ -86,11 +86,18 @@ impl Gradient {
         self.inv_step = 1.0 / step as f64;
     }
 
-    /// Gradient at `p` (image pixels; bilinear on the grid), zero outside. Inlined: the
-    /// search calls it some 4 million times per photo.
-    #[inline(always)]
+    /// Gradient at `p` (image pixels; bilinear on the grid), zero outside: the tests'
+    /// reference.
+    #[cfg(test)]
     fn at(&self, p: Vector2<f64>) -> Vector2<f64> {
-        let p = if self.step == 1 { p } else { p * self.inv_step };
+        self.at_cell(p * self.inv_step)
+    }
+
+    /// Gradient at `p` in grid cells (bilinear), zero outside. Inlined: the search calls it
+    /// some 650 000 times per photo, from points it scales to the grid once (a branch on the
+    /// step in here made a lookup on the coarse grid take 115 instructions, not 64).
+    #[inline(always)]
+    fn at_cell(&self, p: Vector2<f64>) -> Vector2<f64> {
         // Truncation is the floor here (negative coordinates are outside): `floor` itself is a
         // call into libm without SSE 4.1, 3 % of the limb stage.
         if !(p.x >= 0.0 && p.y >= 0.0 && p.x < self.width as f64 && p.y < self.height as f64) {
@@ -325,10 +332,13 @@ impl Gradient {
     ) {
         let rotation = Rotation2::new(m.angle);
         sums.iter_mut().for_each(|v| *v = 0.0);
+        // In grid cells (the step a power of two: the same values as the points' own).
+        let (scale, direction) = (self.inv_step, direction * self.inv_step);
         for s in stations.iter().step_by(step.max(1)) {
             for (p, v) in limb_points(&m.apply(s, &rotation)) {
+                let p = p * scale;
                 for (sum, o) in sums.iter_mut().zip(offsets) {
-                    *sum += self.at(p + direction * *o).dot(&v);
+                    *sum += self.at_cell(p + direction * *o).dot(&v);
                 }
             }
         }
