@@ -107,10 +107,10 @@ impl SqrtTable {
                         // closed-form edge near them would matter less than 1e-3.
                         sharp_blur(t, s)
                     } else {
-                        // Only the nodes within 9 kernel widths (the rest add below 1e-17
-                        // each).
-                        let low = quad.partition_point(|(xi, _)| *xi < t - 9.0 * s);
-                        let high = quad.partition_point(|(xi, _)| *xi <= t + 9.0 * s);
+                        // Only the nodes within 7.5 kernel widths (the rest add 3e-14 in
+                        // all).
+                        let low = quad.partition_point(|(xi, _)| *xi < t - 7.5 * s);
+                        let high = quad.partition_point(|(xi, _)| *xi <= t + 7.5 * s);
                         quad[low..high]
                             .iter()
                             .map(|(xi, w)| w * normal_pdf((t - xi) / s) / s)
@@ -128,12 +128,12 @@ fn column_s(k: usize) -> f64 {
 }
 
 /// Gauss–Chebyshev nodes of the second kind, which integrate `√(1 − ξ²) f(ξ)` with the weight
-/// exactly, for a kernel of width `s`: 4 per kernel width in the middle, where they are
-/// sparsest (`π/(n + 1)` apart), from 32 to 600; the table then holds `T` to 2e-14 (2 per width
-/// do too). With 600 for every width the build took 0.4 s, as long as four photos. In
-/// increasing ξ.
+/// exactly, for a kernel of width `s`: 2 per kernel width in the middle, where they are
+/// sparsest (`π/(n + 1)` apart), from 32 to 300; the table then holds `T` to 1e-12 (the
+/// test's bound; 4 per width built it at twice the cost). With 600 for every width the build
+/// took 0.4 s, as long as four photos. In increasing ξ.
 fn chebyshev_nodes(s: f64) -> Vec<(f64, f64)> {
-    let nodes = ((4.0 * std::f64::consts::PI / s).ceil() as usize).clamp(32, 600);
+    let nodes = ((2.0 * std::f64::consts::PI / s).ceil() as usize).clamp(32, 300);
     (1..=nodes)
         .rev()
         .map(|i| {
