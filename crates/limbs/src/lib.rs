@@ -810,7 +810,8 @@ mod tests {
     /// polyline's distance, the bounding boxes only a shortcut), and a far bar takes none.
     #[test]
     fn stations_near_another_legs_bar_are_not_clear() {
-        let bar = |leg: usize, side: Side, from: Vector2<f64>, to: Vector2<f64>| {
+        let bar = |leg: usize, side: Side, from: (f64, f64), to: (f64, f64)| {
+            let (from, to) = (Vector2::new(from.0, from.1), Vector2::new(to.0, to.1));
             let along = (to - from).normalize();
             BarPrediction {
                 leg,
@@ -828,32 +829,12 @@ mod tests {
             }
         };
         let predicted = vec![
-            bar(
-                0,
-                Side::Plus,
-                Vector2::new(100.0, 100.0),
-                Vector2::new(500.0, 300.0),
-            ),
-            bar(
-                0,
-                Side::Minus,
-                Vector2::new(100.0, 130.0),
-                Vector2::new(500.0, 330.0),
-            ),
+            bar(0, Side::Plus, (100.0, 100.0), (500.0, 300.0)),
+            bar(0, Side::Minus, (100.0, 130.0), (500.0, 330.0)),
             // Across the first bar at (300, 200), at an angle.
-            bar(
-                1,
-                Side::Plus,
-                Vector2::new(250.0, 50.0),
-                Vector2::new(350.0, 350.0),
-            ),
+            bar(1, Side::Plus, (250.0, 50.0), (350.0, 350.0)),
             // Far from both.
-            bar(
-                2,
-                Side::Plus,
-                Vector2::new(700.0, 600.0),
-                Vector2::new(900.0, 700.0),
-            ),
+            bar(2, Side::Plus, (700.0, 600.0), (900.0, 700.0)),
         ];
         let located: Vec<Vec<Station>> = predicted.iter().map(|p| p.stations.clone()).collect();
         let clear = clear_stations(0, &predicted, &located);
