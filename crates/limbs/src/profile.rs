@@ -20,6 +20,8 @@ use std::sync::OnceLock;
 
 use nalgebra::{Cholesky, SMatrix, SVector, U4};
 
+/// The standard normal density (the tests' reference).
+#[cfg(test)]
 fn normal_pdf(z: f64) -> f64 {
     (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt()
 }
@@ -97,29 +99,51 @@ impl SqrtTable {
     fn column(&self, k: usize) -> &[f64] {
         self.columns[k].get_or_init(|| {
             let s = column_s(k);
-            let quad = chebyshev_nodes(s);
-            (0..=T_STEPS)
-                .map(|i| {
-                    let t = -T_MAX + 2.0 * T_MAX * i as f64 / T_STEPS as f64;
-                    if s < 0.02 {
-                        // Nodes too sparse for the kernel: the blur of the half-disc profile
-                        // is the profile itself to this accuracy, away from the ends, and a
-                        // closed-form edge near them would matter less than 1e-3.
-                        sharp_blur(t, s)
-                    } else {
-                        // Only the nodes within 7.5 kernel widths (the rest add 3e-14 in
-                        // all).
-                        let low = quad.partition_point(|(xi, _)| *xi < t - 7.5 * s);
-                        let high = quad.partition_point(|(xi, _)| *xi <= t + 7.5 * s);
-                        quad[low..high]
-                            .iter()
-                            .map(|(xi, w)| w * normal_pdf((t - xi) / s) / s)
-                            .sum::<f64>()
+            // Each node's kernel over the values of `t` within 7.5 kernel widths of it (the
+            // rest add 3e-14 in all), added node after node (each value sums its nodes in
+            // their order). Along `t` the kernel is a Gaussian on an even grid: from one value
+            // to the next it takes a factor that itself changes by the constant
+            // `e^{−Δt²/s²}`, so two multiplications a value instead of an exponential (the
+            // build was 0.4 G instructions), restarted from the exponential every 64 values
+            // (the products' rounding then stays below 1e-14 of the kernel's peak).
+            let dt = 2.0 * T_MAX / T_STEPS as f64;
+            let turn = (-(dt * dt) / (s * s)).exp();
+            let mut column = vec![0.0; T_STEPS + 1];
+            for (xi, w) in chebyshev_nodes(s) {
+                let weight = w / (s * (2.0 * std::f64::consts::PI).sqrt());
+                let nearest = ((xi + T_MAX) / dt).round().clamp(0.0, T_STEPS as f64) as i64;
+                for direction in [1i64, -1] {
+                    let mut i = if direction == 1 { nearest } else { nearest - 1 };
+                    let (mut kernel, mut factor) = (0.0, 0.0);
+                    let mut since = 0;
+                    while (0..=T_STEPS as i64).contains(&i) {
+                        let t = table_t(i as usize);
+                        if (t - xi).abs() > 7.5 * s {
+                            break;
+                        }
+                        if since % 64 == 0 {
+                            let z = (t - xi) / s;
+                            kernel = (-0.5 * z * z).exp();
+                            factor = (-(2.0 * direction as f64 * dt * (t - xi) + dt * dt)
+                                / (2.0 * s * s))
+                                .exp();
+                        }
+                        column[i as usize] += weight * kernel;
+                        kernel *= factor;
+                        factor *= turn;
+                        since += 1;
+                        i += direction;
                     }
-                })
-                .collect()
+                }
+            }
+            column
         })
     }
+}
+
+/// The table's `i`-th value of `t`.
+fn table_t(i: usize) -> f64 {
+    -T_MAX + 2.0 * T_MAX * i as f64 / T_STEPS as f64
 }
 
 /// The `s` of the table's column `k` (`ln s` evenly from ln S_MIN to ln S_MAX).
@@ -129,11 +153,11 @@ fn column_s(k: usize) -> f64 {
 
 /// Gauss–Chebyshev nodes of the second kind, which integrate `√(1 − ξ²) f(ξ)` with the weight
 /// exactly, for a kernel of width `s`: 2 per kernel width in the middle, where they are
-/// sparsest (`π/(n + 1)` apart), from 32 to 300; the table then holds `T` to 1e-12 (the
-/// test's bound; 4 per width built it at twice the cost). With 600 for every width the build
-/// took 0.4 s, as long as four photos. In increasing ξ.
+/// sparsest (`π/(n + 1)` apart), from 32 to 1300 (at the table's narrowest kernel, 0.005);
+/// the table then holds `T` to 1e-12 (the test's bound; 4 per width built it at twice the
+/// cost). In increasing ξ.
 fn chebyshev_nodes(s: f64) -> Vec<(f64, f64)> {
-    let nodes = ((2.0 * std::f64::consts::PI / s).ceil() as usize).clamp(32, 300);
+    let nodes = ((2.0 * std::f64::consts::PI / s).ceil() as usize).clamp(32, 1300);
     (1..=nodes)
         .rev()
         .map(|i| {
@@ -144,22 +168,6 @@ fn chebyshev_nodes(s: f64) -> Vec<(f64, f64)> {
             )
         })
         .collect()
-}
-
-/// `T(t, s)` for a very narrow kernel: direct integration on a fine grid.
-fn sharp_blur(t: f64, s: f64) -> f64 {
-    let steps = 400;
-    let (lo, hi) = ((t - 6.0 * s).max(-1.0), (t + 6.0 * s).min(1.0));
-    if hi <= lo {
-        return 0.0;
-    }
-    let h = (hi - lo) / steps as f64;
-    (0..steps)
-        .map(|k| {
-            let xi = lo + (k as f64 + 0.5) * h;
-            (1.0 - xi * xi).max(0.0).sqrt() * normal_pdf((t - xi) / s) / s * h
-        })
-        .sum()
 }
 
 /// The place of one `s` between the table's columns (one per profile and parameter point,
@@ -962,28 +970,34 @@ mod basis_tests {
     #[test]
     fn the_table_holds_the_blurred_half_disc() {
         let table = sqrt_table();
-        for k in (0..=S_STEPS).step_by(7).chain([S_STEPS]) {
-            let s = column_s(k);
-            if s < 0.02 {
-                continue; // the sharp rule's, to 1e-3 (the comment in `sqrt_table`)
-            }
-            for i in (0..=T_STEPS).step_by(37) {
-                let t = -T_MAX + 2.0 * T_MAX * i as f64 / T_STEPS as f64;
-                // ξ = sin φ: ∫ cos²φ K(t − sin φ) dφ over (−π/2, π/2), midpoints.
-                let steps = 40_000;
-                let h = std::f64::consts::PI / steps as f64;
-                let expected: f64 = (0..steps)
-                    .map(|m| {
-                        let phi = -std::f64::consts::FRAC_PI_2 + (m as f64 + 0.5) * h;
-                        phi.cos().powi(2) * normal_pdf((t - phi.sin()) / s) / s * h
-                    })
-                    .sum();
-                let got = table.column(k)[i];
-                assert!(
-                    (got - expected).abs() < 1e-12,
-                    "t {t} s {s}: {got} vs {expected}"
-                );
-            }
+        // Every 7th column at every 37th `t`, and the narrowest columns at every `t` across
+        // the limbs (their kernels span a few of the table's steps).
+        let sparse = (0..=S_STEPS)
+            .step_by(7)
+            .chain([S_STEPS])
+            .flat_map(|k| (0..=T_STEPS).step_by(37).map(move |i| (k, i)));
+        let limbs = [0, 1, 3].into_iter().flat_map(|k| {
+            let ends =
+                [-1.0, 1.0].map(|t: f64| ((t + T_MAX) / (2.0 * T_MAX) * T_STEPS as f64) as usize);
+            ends.into_iter()
+                .flat_map(move |i| (i - 8..=i + 8).map(move |i| (k, i)))
+        });
+        for (k, i) in sparse.chain(limbs) {
+            let (s, t) = (column_s(k), table_t(i));
+            // ξ = sin φ: ∫ cos²φ K(t − sin φ) dφ over (−π/2, π/2), midpoints.
+            let steps = 40_000;
+            let h = std::f64::consts::PI / steps as f64;
+            let expected: f64 = (0..steps)
+                .map(|m| {
+                    let phi = -std::f64::consts::FRAC_PI_2 + (m as f64 + 0.5) * h;
+                    phi.cos().powi(2) * normal_pdf((t - phi.sin()) / s) / s * h
+                })
+                .sum();
+            let got = table.column(k)[i];
+            assert!(
+                (got - expected).abs() < 1e-12,
+                "t {t} s {s}: {got} vs {expected}"
+            );
         }
     }
 
