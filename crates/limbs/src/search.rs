@@ -1044,6 +1044,12 @@ impl LegMove {
 mod tests {
     use super::*;
 
+    /// Two sums of the same terms in other orders, relative to the largest: the scores' f32
+    /// lookups round to ~1e-7 of the terms, whatever a sum that cancels near zero comes to.
+    const REORDERED_SUMS: f64 = 1e-6;
+    /// The same f64 arithmetic on both sides, relative to the value.
+    const SAME_SUMS: f64 = 1e-9;
+
     /// A `width`×`height` image of 150 grey levels plus `detail(x, y, index)`.
     fn test_image(
         width: usize,
@@ -1213,7 +1219,7 @@ mod tests {
             };
             let expected = gradient.moved_score(&stations, &shifted, 3);
             assert!(
-                (sum.abs() - expected).abs() <= 1e-9 * (1.0 + expected),
+                (sum.abs() - expected).abs() <= SAME_SUMS * (1.0 + expected),
                 "offset {o}: {sum} vs {expected}"
             );
         }
@@ -1259,7 +1265,7 @@ mod tests {
         assert!(scores
             .iter()
             .zip(&direct)
-            .all(|(a, b)| (a - b).abs() <= 1e-9 * (1.0 + a.abs())));
+            .all(|(a, b)| (a - b).abs() <= SAME_SUMS * (1.0 + a.abs())));
         // And on a full grid, shifts of one pixel (the whole-photo stage's last step).
         let fine = Gradient::new(&image, width, height, 1.0, 1);
         let ones = fine.shifted_scores(&limbs, 3, 1);
@@ -1271,7 +1277,7 @@ mod tests {
             };
             let expected: f64 = bars.iter().map(|b| fine.moved_score(b, &m, 1)).sum();
             assert!(
-                (got - expected).abs() <= 1e-6 * largest,
+                (got - expected).abs() <= REORDERED_SUMS * largest,
                 "{index}: {got} vs {expected}"
             );
         }
@@ -1290,10 +1296,8 @@ mod tests {
                 };
                 let expected: f64 = bars.iter().map(|b| gradient.moved_score(b, &m, 1)).sum();
                 let got = scores[i * (2 * n + 1) + k];
-                // Both sum f32 lookups in other orders: their rounding (~1e-7 of the terms) is
-                // relative to the terms' size, not to a sum that cancels near zero.
                 assert!(
-                    (got - expected).abs() <= 1e-6 * highest,
+                    (got - expected).abs() <= REORDERED_SUMS * highest,
                     "shift {i}, {k}: {got} vs {expected}"
                 );
             }
