@@ -134,7 +134,7 @@ struct FirstFit {
     sigma: f64,
     theta: f64,
     ratio: f64,
-    centre: f64,
+    offset_px: f64,
 }
 
 /// A straight line `y = a + b x` through points: Siegel's repeated-median line (for each
@@ -469,7 +469,7 @@ pub fn measure_photo_in(
                         sigma: p.sigma,
                         theta: p.theta,
                         ratio,
-                        centre: ((p.points[0] + p.points[1]) / 2.0 - s.centre).dot(&s.normal),
+                        offset_px: ((p.points[0] + p.points[1]) / 2.0 - s.centre).dot(&s.normal),
                     }
                 })
             };
@@ -622,7 +622,7 @@ pub fn measure_photo_in(
                     .collect::<Vec<_>>(),
             )
         };
-        let (centre_at, ratio_at) = (along(|f| f.centre), along(|f| f.ratio));
+        let (centre_at, ratio_at) = (along(|f| f.offset_px), along(|f| f.ratio));
         // The held fits start from the first pass's width (the search places the limbs where
         // the gradient peaks, inside a shaded bar's silhouette).
         let ratio = width_ratio(first);
