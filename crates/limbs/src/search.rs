@@ -303,8 +303,8 @@ impl Gradient {
     }
 
     /// The bar score (|Σ station scores|) of the stations moved by `m` and then by each of
-    /// `offsets` along `direction`, at every `step`-th station (each station moved once for
-    /// all the offsets).
+    /// `offsets` along `direction`, at every `step`-th station: each station moved once for
+    /// all the offsets.
     fn offset_scores(
         &self,
         stations: &[Station],
@@ -314,24 +314,7 @@ impl Gradient {
         offsets: &[f64],
     ) -> Vec<f64> {
         let mut sums = vec![0.0; offsets.len()];
-        self.offset_sums(stations, m, step, direction, offsets, &mut sums);
-        sums.iter().map(|s| s.abs()).collect()
-    }
-
-    /// The signed sums of station scores (the bar score before its magnitude) for the
-    /// stations moved by `m` and then by each of `offsets` along `direction`, into `sums`:
-    /// each station moved once for all the offsets.
-    fn offset_sums(
-        &self,
-        stations: &[Station],
-        m: &Move,
-        step: usize,
-        direction: Vector2<f64>,
-        offsets: &[f64],
-        sums: &mut [f64],
-    ) {
         let rotation = Rotation2::new(m.angle);
-        sums.iter_mut().for_each(|v| *v = 0.0);
         // In grid cells (the step a power of two: the same values as the points' own).
         let (scale, direction) = (self.inv_step, direction * self.inv_step);
         for s in stations.iter().step_by(step.max(1)) {
@@ -342,6 +325,7 @@ impl Gradient {
                 }
             }
         }
+        sums.iter().map(|s| s.abs()).collect()
     }
 }
 
@@ -478,6 +462,12 @@ impl Gradient {
             }
         })
     }
+}
+
+/// The shift `(i − n, k − n)` (in shifts) of the shifted scores' `index` (`i·(2n + 1) + k`).
+fn shift_of(index: usize, n: usize) -> Vector2<f64> {
+    let side = 2 * n + 1;
+    Vector2::new((index / side) as f64, (index % side) as f64) - Vector2::repeat(n as f64)
 }
 
 /// One limb point of the whole-photo score `Σ_bars |Σ_limb points g(p + d)·v|`, taken for
@@ -746,8 +736,8 @@ pub fn locate(
             let scores = broad.shifted_scores(&limbs_moved(&m, 6), 1, 3);
             for (index, &score) in scores.iter().enumerate() {
                 if score > best.0 {
-                    let (i, k) = ((index / 3) as f64 - 1.0, (index % 3) as f64 - 1.0);
-                    best = (score, whole(angle + dr, shift + Vector2::new(i, k) * 3.0));
+                    let moved = shift + shift_of(index, 1) * 3.0;
+                    best = (score, whole(angle + dr, moved));
                 }
             }
         }
@@ -763,8 +753,7 @@ pub fn locate(
         let scores = fine.shifted_scores(&limbs_moved(&turned, 6), 3, 1);
         for (index, &score) in scores.iter().enumerate() {
             if score > best.0 {
-                let (i, k) = ((index / 7) as f64 - 3.0, (index % 7) as f64 - 3.0);
-                let shift = coarse_best.shift + Vector2::new(i, k);
+                let shift = coarse_best.shift + shift_of(index, 3);
                 best = (score, Move { shift, ..turned });
             }
         }
@@ -812,7 +801,6 @@ pub fn locate(
         // the offsets.
         let offsets: Vec<f64> = (0..shape[1]).map(|i| at([0, i, 0]).offset).collect();
         let mut scores = vec![0.0; shape.iter().product()];
-        let mut sums = vec![0.0; offsets.len()];
         for r in 0..shape[0] {
             for f in 0..shape[2] {
                 let m = LegMove {
@@ -821,9 +809,9 @@ pub fn locate(
                 }
                 .apply(pivot, normal);
                 for &b in &members {
-                    coarse.offset_sums(&placed[b], &m, 12, normal, &offsets, &mut sums);
-                    for (i, sum) in sums.iter().enumerate() {
-                        scores[(r * shape[1] + i) * shape[2] + f] += sum.abs();
+                    let at = coarse.offset_scores(&placed[b], &m, 12, normal, &offsets);
+                    for (i, score) in at.iter().enumerate() {
+                        scores[(r * shape[1] + i) * shape[2] + f] += score;
                     }
                 }
             }
@@ -1182,7 +1170,7 @@ mod tests {
     /// A leg's coarse grid, its stations moved once for all offsets, gives the scores of the
     /// moves it stands for.
     #[test]
-    fn offset_sums_are_the_moved_scores() {
+    fn offset_scores_are_the_moved_scores() {
         let (width, height) = (160, 120);
         let image = test_image(width, height, |x, y, _| {
             dark_bar(70.0, x + 0.3 * y, 4.0) + 8.0 * (0.2 * y).cos()
@@ -1209,18 +1197,17 @@ mod tests {
             spacing_dir: direction,
             ..Move::identity()
         };
-        let mut sums = vec![0.0; offsets.len()];
-        gradient.offset_sums(&stations, &m, 3, direction, &offsets, &mut sums);
-        assert!(sums.iter().any(|s| s.abs() > 50.0), "{sums:?}");
-        for (sum, o) in sums.iter().zip(&offsets) {
+        let scores = gradient.offset_scores(&stations, &m, 3, direction, &offsets);
+        assert!(scores.iter().any(|s| *s > 50.0), "{scores:?}");
+        for (score, o) in scores.iter().zip(&offsets) {
             let shifted = Move {
                 shift: direction * *o,
                 ..m
             };
             let expected = gradient.moved_score(&stations, &shifted, 3);
             assert!(
-                (sum.abs() - expected).abs() <= SAME_SUMS * (1.0 + expected),
-                "offset {o}: {sum} vs {expected}"
+                (score - expected).abs() <= SAME_SUMS * (1.0 + expected),
+                "offset {o}: {score} vs {expected}"
             );
         }
     }
