@@ -205,12 +205,10 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
         (None, None) => &[(1.0, -0.5), (1.0, 0.0), (1.0, 0.5)],
     };
     let fit_shape = shape.is_none() || samples.other.is_some();
+    let (c0, w0) = start.unwrap_or((0.0, limb));
     let f = starts
         .iter()
-        .filter_map(|(sigma, theta)| {
-            let (c0, w0) = start.unwrap_or((0.0, limb));
-            fit(&samples, c0, w0, *sigma, *theta, fit_shape)
-        })
+        .filter_map(|(sigma, theta)| fit(&samples, c0, w0, *sigma, *theta, fit_shape))
         .min_by(|a, b| a.rms.total_cmp(&b.rms))
         .ok_or(StationReject::NoFit)?;
     // The search places the limbs where the gradient peaks, inside the silhouette of a

@@ -216,28 +216,16 @@ fn partner_of(predicted: &[BarPrediction], b: usize) -> Option<usize> {
 
 /// The stations of bar `b` clear of the other legs' bars (crossings are left out), each with
 /// the other bar of its parallelogram beside it (the two often run a few px apart over the
-/// whole bar).
+/// whole bar); `boxes` are the bars' [`bounding_boxes`].
 fn clear_stations<'a>(
     b: usize,
     predicted: &[BarPrediction],
     located: &'a [Vec<Station>],
+    boxes: &[[Vector2<f64>; 2]],
 ) -> Vec<(usize, &'a Station, Option<Beside>)> {
     let partner = partner_of(predicted, b).filter(|&o| !located[o].is_empty());
-    // Each bar's bounding box of its station centres: a station farther from the box than the
-    // room it needs is farther from the bar (most are; the polyline's distance was 3 % of the
-    // limb stage).
-    let boxes: Vec<[Vector2<f64>; 2]> = located
-        .iter()
-        .map(|stations| {
-            stations.iter().fold(
-                [
-                    Vector2::repeat(f64::INFINITY),
-                    Vector2::repeat(f64::NEG_INFINITY),
-                ],
-                |[low, high], s| [low.inf(&s.centre), high.sup(&s.centre)],
-            )
-        })
-        .collect();
+    // A station farther from a bar's bounding box than the room it needs is farther from the
+    // bar (most are; the polyline's distance was 3 % of the limb stage).
     let box_distance = |p: &Vector2<f64>, [low, high]: &[Vector2<f64>; 2]| {
         (low - p).sup(&(p - high)).sup(&Vector2::zeros()).norm()
     };
@@ -273,6 +261,22 @@ fn clear_stations<'a>(
                 }
             });
             (k, s, beside)
+        })
+        .collect()
+}
+
+/// Each bar's bounding box of its station centres (lowest and highest coordinates).
+fn bounding_boxes(located: &[Vec<Station>]) -> Vec<[Vector2<f64>; 2]> {
+    located
+        .iter()
+        .map(|stations| {
+            stations.iter().fold(
+                [
+                    Vector2::repeat(f64::INFINITY),
+                    Vector2::repeat(f64::NEG_INFINITY),
+                ],
+                |[low, high], s| [low.inf(&s.centre), high.sup(&s.centre)],
+            )
         })
         .collect()
 }
@@ -426,12 +430,13 @@ pub fn measure_photo_in(
     // other bar of its parallelogram; the first profile pass, blur and light angle free, at
     // every 5th station of the bar (by its place on the bar, so that one station more or less
     // in the clear changes no other).
+    let boxes = bounding_boxes(&located);
     let clears: Vec<_> = (0..located.len())
         .map(|b| {
             if located[b].len() < MIN_STATIONS {
                 Vec::new() // reported below without a profile
             } else {
-                clear_stations(b, &predicted, &located)
+                clear_stations(b, &predicted, &located, &boxes)
             }
         })
         .collect();
@@ -623,8 +628,8 @@ pub fn measure_photo_in(
             )
         };
         let (centre_at, ratio_at) = (along(|f| f.offset_px), along(|f| f.ratio));
-        // The held fits start from the first pass's width (the search places the limbs where
-        // the gradient peaks, inside a shaded bar's silhouette).
+        // The held fits' windows from the first pass's width (the search places the limbs
+        // where the gradient peaks, inside a shaded bar's silhouette).
         let ratio = width_ratio(first);
         // The partner's width as its own first pass found it, else as this bar's.
         let partner_ratio = partner_of(&predicted, b)
@@ -837,7 +842,7 @@ mod tests {
             bar(2, Side::Plus, (700.0, 600.0), (900.0, 700.0)),
         ];
         let located: Vec<Vec<Station>> = predicted.iter().map(|p| p.stations.clone()).collect();
-        let clear = clear_stations(0, &predicted, &located);
+        let clear = clear_stations(0, &predicted, &located, &bounding_boxes(&located));
         let kept: Vec<usize> = clear.iter().map(|c| c.0).collect();
         let expected: Vec<usize> = (0..=40)
             .filter(|&k| {
