@@ -43,6 +43,7 @@ fn main() {
         params: config.prior,
         legs: config.legs.geometry(),
         cam_from_base: config.camera_prior.unwrap().cam_from_base().unwrap(),
+        refined: false,
     };
     let started = Instant::now();
     let photos: Vec<Vec<f32>> = rows

@@ -104,6 +104,11 @@ impl LimbReport {
         self.found_visible as f64 / self.visible.max(1) as f64
     }
 
+    /// The share found of the bars with each limb visible.
+    pub fn found_both_limbs_fraction(&self) -> f64 {
+        self.found_both_limbs_visible as f64 / self.both_limbs_visible.max(1) as f64
+    }
+
     pub fn limb_mean_px(&self) -> f64 {
         mean(&self.limb_offsets_px)
     }
@@ -255,6 +260,7 @@ pub fn evaluate(
             .camera_prior
             .and_then(|c| c.cam_from_base())
             .ok_or("i4.toml has no usable [camera_prior]")?,
+        refined: false,
     };
     let started = std::time::Instant::now();
     let results: Vec<(String, Result<PhotoMeasurement, String>)> = rows

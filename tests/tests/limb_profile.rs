@@ -99,6 +99,7 @@ fn offsets_beside(
                 side: usize::from(across > 0.0),
                 limb_px: across.abs() - o.half_width,
                 half_width_px: o.half_width,
+                behind: false,
             });
             // The photo's blur, as the other bars of a photo give it (0.7 px PSF and the pixel).
             how.blur_px = 0.75;

@@ -139,6 +139,7 @@ pub fn prior_of(dataset: &Path, config: &I4Config) -> Result<Prior> {
                 config_path.display()
             )
         })?,
+        refined: false,
     })
 }
 
@@ -246,6 +247,7 @@ pub fn second_look(
         params: refined.params,
         legs: config.legs.geometry(),
         cam_from_base: refined.cam_from_base,
+        refined: true,
     };
     // The second look's overlays go to a folder of their own; those of the photos it replaces
     // are moved over the first look's.

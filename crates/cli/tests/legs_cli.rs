@@ -6,6 +6,7 @@
 mod common;
 
 use common::{legcal, simulate_small, text};
+use legcal_tests::limbs_eval::LimbReport;
 
 #[test]
 fn bad_photos_are_named_and_the_rest_measured() {
@@ -87,10 +88,13 @@ const WITHIN_3_SIGMA_MIN: f64 = 0.95;
 
 #[test]
 fn the_sample_axes_are_found_and_their_covariance_is_honest() {
-    legs_meet_the_criteria(std::path::Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../calib-data/sample"
-    )));
+    legs_meet_the_criteria(
+        std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../calib-data/sample"
+        )),
+        LimbReport::found_fraction,
+    );
 }
 
 /// A harder render: the camera prior 50 mm and 5° off, clutter and occluders on the floor,
@@ -119,12 +123,33 @@ fn bars_close_beside_each_other_are_found_with_the_prior_off() {
         "5",
     ]);
     assert!(made.status.success(), "{}", text(&made.stderr));
-    legs_meet_the_criteria(&set);
+    legs_meet_the_criteria(&set, LimbReport::found_fraction);
+}
+
+/// Two legs of seed 41 seen edge-on, one bar of each in front of the other over its whole
+/// length: the second look places both where the refined mechanism predicts them and fits the
+/// one in front with the part of the other that shows beside it (before: neither measured,
+/// 76 of the 78 bars with both limbs visible found). The bar behind shows one limb over its
+/// whole length, which no limb pair measures: reported missing, counted among the visible
+/// bars (78 of 80), so the criterion is taken on the bars with both limbs visible.
+#[test]
+fn a_bar_in_front_of_the_other_of_its_leg_is_found_in_the_second_look() {
+    let dir = tempfile::tempdir().unwrap();
+    let set = dir.path().join("set");
+    simulate_small(set.to_str().unwrap(), 41, 2, 2, 5);
+    let report = legs_meet_the_criteria(&set, LimbReport::found_both_limbs_fraction);
+    assert!(
+        report.missed.len() <= report.visible - report.both_limbs_visible,
+        "{} missed, {} visible with one limb hidden",
+        report.missed.len(),
+        report.visible - report.both_limbs_visible
+    );
 }
 
 /// `legcal legs` on a rendered set with its true intrinsics, evaluated against the renderer's
-/// truth: found, associations, lateral and direction errors, and the covariance's honesty.
-fn legs_meet_the_criteria(set: &std::path::Path) {
+/// truth: found (the share `found` counts), associations, lateral and direction errors, and
+/// the covariance's honesty.
+fn legs_meet_the_criteria(set: &std::path::Path, found: fn(&LimbReport) -> f64) -> LimbReport {
     let dir = tempfile::tempdir().unwrap();
     let truth: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(set.join("truth.json")).unwrap()).unwrap();
@@ -155,9 +180,9 @@ fn legs_meet_the_criteria(set: &std::path::Path) {
     let report = legcal_tests::limbs_eval::evaluate_axes(set, &true_camera, &photos).unwrap();
     eprintln!("{}", report.summary());
     assert!(
-        report.found_fraction() >= FOUND_FRACTION_MIN,
+        found(&report) >= FOUND_FRACTION_MIN,
         "found {:.3}",
-        report.found_fraction()
+        found(&report)
     );
     assert_eq!(report.wrong_associations, 0);
     assert!(
@@ -175,4 +200,5 @@ fn legs_meet_the_criteria(set: &std::path::Path) {
         "{:.3} of the axes within 3σ, need {WITHIN_3_SIGMA_MIN}",
         report.within_3_sigma()
     );
+    report
 }

@@ -114,12 +114,14 @@ impl Default for StationFit {
 
 /// The other bar beside a station: on which side (0 beyond the first limb, 1 beyond the
 /// second), how far its near limb is from the station's centre along the normal, and its
-/// half-width, px.
+/// half-width, px; and whether it lies behind the bar (where the two overlap in the photo,
+/// the bar hides part of it), placed where predicted.
 #[derive(Clone, Copy, Debug)]
 pub struct Partner {
     pub side: usize,
     pub limb_px: f64,
     pub half_width_px: f64,
+    pub behind: bool,
 }
 
 /// Narrowest floor between a bar and its partner with which the two are fitted together, px:
@@ -171,16 +173,28 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
     let mut other = None;
     if let Some(p) = partner {
         let floor = p.limb_px - limb;
-        if floor / 2.0 >= shortest.min(margin) {
-            margins[p.side] = margin.min(floor / 2.0);
-        } else if fit_partner && floor >= MIN_FLOOR_PX {
-            margins[p.side] = floor + margin.min(p.half_width_px);
-            let sign = if p.side == 0 { -1.0 } else { 1.0 };
-            let centre = sign * (p.limb_px + p.half_width_px);
+        let sign = if p.side == 0 { -1.0 } else { 1.0 };
+        let centre = sign * (p.limb_px + p.half_width_px);
+        if p.behind && floor < MIN_FLOOR_PX {
+            // The two overlap (or all but): the pixels out to the margin beyond the far limb of
+            // the bar behind, the part of it that shows fitted as the bar's occluded neighbour.
+            let far = p.limb_px + 2.0 * p.half_width_px;
+            margins[p.side] = (far - limb).max(0.0) + margin;
             other = Some(OtherBar {
                 centre,
                 half_width: p.half_width_px,
                 ray_turn: centre / photo.focal_px,
+                behind: true,
+            });
+        } else if floor / 2.0 >= shortest.min(margin) {
+            margins[p.side] = margin.min(floor / 2.0);
+        } else if fit_partner && floor >= MIN_FLOOR_PX {
+            margins[p.side] = floor + margin.min(p.half_width_px);
+            other = Some(OtherBar {
+                centre,
+                half_width: p.half_width_px,
+                ray_turn: centre / photo.focal_px,
+                behind: false,
             });
         } else {
             return Err(StationReject::Crowded);

@@ -189,24 +189,40 @@ fn robust_line(points: &[(f64, f64)]) -> impl Fn(f64) -> f64 {
 
 /// The other bar of a parallelogram beside a station, as the search placed it: on which side
 /// of the station, how far its centre line is from the station's centre, and its searched
-/// half-width, px.
+/// half-width, px; or, `behind` the bar, as the prediction placed it (a second look's).
 #[derive(Clone, Copy, Debug)]
 struct Beside {
     side: usize,
     distance_px: f64,
     half_width_px: f64,
+    behind: bool,
 }
 
 impl Beside {
-    /// The partner's near limb with its searched half-width taken `ratio` times.
+    /// The partner's near limb with its searched half-width taken `ratio` times (a predicted
+    /// one's as predicted: the limbs' own, not the gradient's peaks).
     fn partner(&self, ratio: f64) -> Partner {
-        let half_width_px = self.half_width_px * ratio;
+        let half_width_px = self.half_width_px * if self.behind { 1.0 } else { ratio };
         Partner {
             side: self.side,
             limb_px: self.distance_px - half_width_px,
             half_width_px,
+            behind: self.behind,
         }
     }
+}
+
+/// Whether a bar and the other of its parallelogram overlap in the photo at more than half of
+/// the bar's stations in `clear` (one behind the other, the leg seen edge-on); and at how
+/// many.
+fn overlapping(clear: &[(usize, &Station, Option<Beside>)]) -> (bool, usize) {
+    let count = clear
+        .iter()
+        .filter(|(_, s, beside)| {
+            beside.is_some_and(|b| b.partner(1.0).limb_px < s.half_width + MIN_FLOOR_PX)
+        })
+        .count();
+    (count > clear.len() / 2, count)
 }
 
 /// The other bar of bar `b`'s parallelogram.
@@ -216,12 +232,14 @@ fn partner_of(predicted: &[BarPrediction], b: usize) -> Option<usize> {
 
 /// The stations of bar `b` clear of the other legs' bars (crossings are left out), each with
 /// the other bar of its parallelogram beside it (the two often run a few px apart over the
-/// whole bar); `boxes` are the bars' [`bounding_boxes`].
+/// whole bar), `behind` it where the other is placed as predicted behind it; `boxes` are the
+/// bars' [`bounding_boxes`].
 fn clear_stations<'a>(
     b: usize,
     predicted: &[BarPrediction],
     located: &'a [Vec<Station>],
     boxes: &[[Vector2<f64>; 2]],
+    behind: bool,
 ) -> Vec<(usize, &'a Station, Option<Beside>)> {
     let partner = partner_of(predicted, b).filter(|&o| !located[o].is_empty());
     // A station farther from a bar's bounding box than the room it needs is farther from the
@@ -258,6 +276,7 @@ fn clear_stations<'a>(
                     side: usize::from((nearest - s.centre).dot(&s.normal) > 0.0),
                     distance_px: (nearest - s.centre).norm(),
                     half_width_px: closest.half_width,
+                    behind,
                 }
             });
             (k, s, beside)
@@ -370,6 +389,7 @@ fn partner_from_fits(s: &Station, fits: &[LimbPair]) -> Option<Partner> {
         side: usize::from(near > 0.0),
         limb_px: near.abs(),
         half_width_px: (far - near).abs() / 2.0,
+        behind: false,
     })
 }
 
@@ -413,13 +433,52 @@ pub fn measure_photo_in(
     workspace.gradients.update(pixels, w, h);
     let gradients = &workspace.gradients;
     let centre = Vector2::new(camera.cx, camera.cy);
-    let located = search::locate(gradients, &predicted, range, centre);
+    let mut located = search::locate(gradients, &predicted, range, centre);
     let photo = Photo {
         pixels,
         width: w,
         height: h,
         focal_px: (camera.fx * camera.fy).sqrt(),
     };
+    // Of two bars one behind the other, the one in front by the prior, at the bar's middle
+    // (the two are parallel; seen edge-on, their depths differ by about their spacing while
+    // their order across the image turns with the slightest error of the prior). From a
+    // first look's prior neither is measured: fitted alone where the search put them, seed
+    // 41's front bars were measured on the strip the bar behind shows (the search had swapped
+    // the two) or on half a bar (it had put both on one).
+    let in_front = |b: usize| {
+        let (Some(o), Some(middle)) = (
+            partner_of(&predicted, b),
+            predicted[b].stations.get(predicted[b].stations.len() / 2),
+        ) else {
+            return false;
+        };
+        let depth =
+            |k: usize| (predicted[k].top_in_cam.coords + predicted[k].u_in_cam * middle.s).norm();
+        depth(b) < depth(o)
+    };
+    // From a refined prior, a bar in front of the other of its leg, the two overlapping in the
+    // photo over most of the bar, and that other bar, placed where predicted: the search
+    // cannot tell the two apart, and the prediction has them to a fraction of a pixel. The
+    // bar in front is fitted with the part of the other that shows beside it.
+    let mut hides = vec![false; predicted.len()];
+    if prior.refined {
+        let stations: Vec<Vec<Station>> = predicted.iter().map(|p| p.stations.clone()).collect();
+        let boxes = bounding_boxes(&stations);
+        for b in 0..predicted.len() {
+            let Some(o) = partner_of(&predicted, b) else {
+                continue;
+            };
+            if stations[b].len() < MIN_STATIONS || !in_front(b) {
+                continue;
+            }
+            if overlapping(&clear_stations(b, &predicted, &stations, &boxes, false)).0 {
+                hides[b] = true;
+                located[b] = stations[b].clone();
+                located[o] = stations[o].clone();
+            }
+        }
+    }
     let r = prior.legs.bar_radius;
     let mut out = PhotoMeasurement {
         predicted: predicted.clone(),
@@ -436,7 +495,7 @@ pub fn measure_photo_in(
             if located[b].len() < MIN_STATIONS {
                 Vec::new() // reported below without a profile
             } else {
-                clear_stations(b, &predicted, &located, &boxes)
+                clear_stations(b, &predicted, &located, &boxes, hides[b])
             }
         })
         .collect();
@@ -535,23 +594,6 @@ pub fn measure_photo_in(
             }
         }
     }
-    // Of two bars one behind the other, the one in front by the prior, at the bar's middle
-    // (the two are parallel; seen edge-on, their depths differ by about their spacing while
-    // their order across the image turns with the slightest error of the prior). Neither is
-    // measured: fitted alone where the search put them, seed 41's front bars were measured
-    // on the strip the bar behind shows (the search had swapped the two) or on half a bar
-    // (it had put both on one).
-    let in_front = |b: usize| {
-        let (Some(o), Some(middle)) = (
-            partner_of(&predicted, b),
-            predicted[b].stations.get(predicted[b].stations.len() / 2),
-        ) else {
-            return false;
-        };
-        let depth =
-            |k: usize| (predicted[k].top_in_cam.coords + predicted[k].u_in_cam * middle.s).norm();
-        depth(b) < depth(o)
-    };
     // Each bar's held fits: its blur and light angle from the first pass, then every clear
     // station with those held.
     let mut hows: Vec<Vec<(&Station, StationFit)>> = vec![Vec::new(); located.len()];
@@ -569,13 +611,8 @@ pub fn measure_photo_in(
         if first.len() < 3 {
             // Where the search put the partner across the bar's limb, the two overlap in the
             // photo (one behind the other, the leg seen edge-on): say so.
-            let overlapping = clear
-                .iter()
-                .filter(|(_, s, beside)| {
-                    beside.is_some_and(|b| b.partner(1.0).limb_px < s.half_width + MIN_FLOOR_PX)
-                })
-                .count();
-            failed[b] = Some(if overlapping > clear.len() / 2 {
+            let (overlap, overlapping) = overlapping(clear);
+            failed[b] = Some(if overlap {
                 format!(
                     "no bar profile found: it overlaps the other bar of its leg at {overlapping} \
                      of its {} stations clear of other legs (one behind the other, the leg seen \
@@ -666,7 +703,8 @@ pub fn measure_photo_in(
             let Some(o) = partner_of(&predicted, b) else {
                 continue;
             };
-            if !pairs[b].iter().any(|p| p.with_partner) || pairs[o].len() < 3 {
+            // A bar behind is held where predicted.
+            if hides[b] || !pairs[b].iter().any(|p| p.with_partner) || pairs[o].len() < 3 {
                 continue;
             }
             let refitted: Vec<LimbPair> = hows[b]
@@ -842,7 +880,7 @@ mod tests {
             bar(2, Side::Plus, (700.0, 600.0), (900.0, 700.0)),
         ];
         let located: Vec<Vec<Station>> = predicted.iter().map(|p| p.stations.clone()).collect();
-        let clear = clear_stations(0, &predicted, &located, &bounding_boxes(&located));
+        let clear = clear_stations(0, &predicted, &located, &bounding_boxes(&located), false);
         let kept: Vec<usize> = clear.iter().map(|c| c.0).collect();
         let expected: Vec<usize> = (0..=40)
             .filter(|&k| {

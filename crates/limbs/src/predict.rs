@@ -30,12 +30,17 @@ pub struct BarPrediction {
     pub stations: Vec<Station>,
 }
 
-/// What prediction needs besides the encoders.
+/// What prediction needs besides the encoders; and whether it is the refinement of what a
+/// first look measured (a second look), which predicts each bar to a fraction of a pixel:
+/// then the two bars of a leg seen one behind the other, which no search tells apart, are
+/// placed where predicted, and the one in front is fitted with the part of the other that
+/// shows beside it.
 #[derive(Clone, Debug)]
 pub struct Prior {
     pub params: Params,
     pub legs: LegGeometry,
     pub cam_from_base: Isometry3<f64>,
+    pub refined: bool,
 }
 
 /// Image spacing of the stations along a bar, px.

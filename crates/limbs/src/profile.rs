@@ -339,6 +339,93 @@ fn blurred_linear(t: f64, s: f64, inv_s: f64, [a, b]: [f64; 2], [na, nb]: [Norma
     ]
 }
 
+/// Most panels of [`Hidden`]'s rule (a kernel of width 0.005, the table's narrowest, over the
+/// whole half of the disc).
+const HIDDEN_PANELS: usize = 400;
+
+/// `S(y) = ∫_{−1}^{y} √(1 − ξ²) φ((t − ξ)/s)/s dξ` at one `(s, y)` for every sample: the
+/// part of a half-disc up to a cut anywhere across it (where a bar in front hides the rest).
+/// For `y ≤ 0`, a composite 6-point Gauss–Legendre rule in `v` (`ξ = −1 + v²`, smooth in `v`)
+/// on panels at most a kernel width wide in `ξ` (the sliver's single rule is meant for the
+/// thin slivers a light angle cuts); for `y > 0`, `T(t, s)` less the mirror image, `S(−y)` at
+/// `−t`.
+struct Hidden {
+    mirrored: bool,
+    inv_s: f64,
+    /// The reach of the nodes in `ξ`, for samples the kernel does not reach.
+    top: f64,
+    s: f64,
+    xi: Vec<f64>,
+    weight: Vec<f64>,
+}
+
+impl Hidden {
+    fn new(s: f64, y: f64) -> Hidden {
+        let mirrored = y > 0.0;
+        let y = if mirrored { -y } else { y }.max(-1.0);
+        let top = (1.0 + y).sqrt();
+        let panels = ((2.0 * top * top / s).ceil() as usize).clamp(2, HIDDEN_PANELS);
+        let h = top / panels as f64;
+        let scale = 1.0 / (s * (2.0 * std::f64::consts::PI).sqrt());
+        let mut hidden = Hidden {
+            mirrored,
+            inv_s: 1.0 / s,
+            top: y,
+            s,
+            xi: Vec::with_capacity(6 * panels),
+            weight: Vec::with_capacity(6 * panels),
+        };
+        if top <= 0.0 {
+            return hidden;
+        }
+        for panel in 0..panels {
+            let middle = (panel as f64 + 0.5) * h;
+            for &(node, weight) in &GL6 {
+                for v in [middle - 0.5 * h * node, middle + 0.5 * h * node] {
+                    // dξ = 2v dv and √(1 − ξ²) = v √(2 − v²).
+                    hidden.xi.push(-1.0 + v * v);
+                    hidden.weight.push(
+                        0.5 * h * weight * 2.0 * v * v * (2.0 - v * v).max(0.0).sqrt() * scale,
+                    );
+                }
+            }
+        }
+        hidden
+    }
+
+    /// The integral over the nodes at `t` and its slopes in `t` and `s` (as the sliver's).
+    fn nodes_at(&self, t: f64) -> [f64; 3] {
+        if self.xi.is_empty() || t > self.top + 6.5 * self.s || t < -1.0 - 6.5 * self.s {
+            return [0.0; 3];
+        }
+        let mut sum = [0.0; 3];
+        for (xi, weight) in self.xi.iter().zip(&self.weight) {
+            let z = (t - xi) * self.inv_s;
+            if z.abs() > 6.5 {
+                continue;
+            }
+            let kernel = weight * (-0.5 * z * z).exp();
+            sum[0] += kernel;
+            sum[1] -= kernel * z;
+            sum[2] += kernel * (z * z - 1.0);
+        }
+        [sum[0], sum[1] * self.inv_s, sum[2] * self.inv_s]
+    }
+
+    /// `S(y)` at `t` and its slopes in `t` and `s`; `column` is the table's at `s`.
+    fn at(&self, t: f64, column: &Column) -> [f64; 3] {
+        if !self.mirrored {
+            return self.nodes_at(t);
+        }
+        let (table, beyond) = (table_value(t, column), self.nodes_at(-t));
+        [
+            table[0] - beyond[0],
+            table[1] + beyond[1],
+            table[2] - beyond[2],
+        ]
+    }
+}
+
 /// What the basis functions of one parameter point `p = (c, w, σ, θ)` share across the
 /// samples: `s = σ/w`, the reciprocals of `w`, `σ` and `s` (a division in the samples' loop
 /// costs as much as a dozen multiplications), the light's sine and cosine, the table column and
@@ -466,6 +553,206 @@ fn basis_beside(bar: &Shape, other: Option<&Shape>, x: f64) -> ([f64; 4], [[f64;
     (row, d)
 }
 
+/// What of a bar behind the fitted one shows beside it, where the fitted bar hides the rest
+/// (the two overlap in the photo, the leg seen nearly edge-on): in a frame where the bar
+/// behind lies to the right of the fitted one (the left case is mirrored). It shows from
+/// `g`, the fitted bar's right limb `e = c + w` (or its own left limb, where a sliver of floor
+/// shows between the two), to its far limb `f`; `lit` is the part of its lit half-disc that
+/// shows (`[a, b]` in its `ξ`), if any; `cut` is `S(a)` where `a` is the cut, with the
+/// bar's Lambert integrand there (zero where the cut does not move with `e`), else `a` is the
+/// lit limit and `S(a)` the bar's sliver.
+struct Hiding {
+    back: Shape,
+    g: f64,
+    f: f64,
+    /// `g` is the fitted bar's limb `e`: it moves with `c` and `w`.
+    g_moves: bool,
+    lit: Option<[f64; 2]>,
+    cut: Option<(Hidden, f64)>,
+}
+
+impl Hiding {
+    /// The bar `back` behind `front` (both in the frame where `back` lies to the right).
+    fn new(front: &Shape, back: Shape) -> Hiding {
+        let w_back = 1.0 / back.inv_w;
+        let e = front.c + 1.0 / front.inv_w;
+        let f = back.c + w_back;
+        if e >= f {
+            // Hidden whole.
+            return Hiding {
+                back,
+                g: f,
+                f,
+                g_moves: false,
+                lit: None,
+                cut: None,
+            };
+        }
+        let g_moves = e >= back.c - w_back;
+        let g = if g_moves { e } else { back.c - w_back };
+        let xi_g = ((g - back.c) * back.inv_w).clamp(-1.0, 1.0);
+        // Lit over [−cos θ, 1] for θ ≥ 0, [−1, cos θ] below; of that, what lies beyond the cut.
+        let (lit, cut_bounds) = if back.theta >= 0.0 {
+            (Some([xi_g.max(-back.cos), 1.0]), xi_g > -back.cos)
+        } else {
+            ((xi_g < back.cos).then_some([xi_g, back.cos]), true)
+        };
+        let cut = (cut_bounds && lit.is_some()).then(|| {
+            let integrand = back.sin * xi_g + back.cos * (1.0 - xi_g * xi_g).max(0.0).sqrt();
+            (
+                Hidden::new(back.s, xi_g),
+                if g_moves { integrand.max(0.0) } else { 0.0 },
+            )
+        });
+        Hiding {
+            back,
+            g,
+            f,
+            g_moves,
+            lit,
+            cut,
+        }
+    }
+}
+
+/// The basis at `x` of the fitted bar in front of the bar `hiding` describes (to its right):
+/// the fitted bar's own, with the bar behind's ambient and Lambert terms over the part of it
+/// that shows added to the bar's (the same surface under the same light), and the floor on
+/// that side only where no part of it shows. The bar behind is held; the part that shows
+/// moves with the fitted limb `e = c + w` (the cut's slope: the integrand at the cut).
+fn basis_hiding(front: &Shape, hiding: &Hiding, x: f64) -> ([f64; 4], [[f64; 4]; 4]) {
+    let (mut row, mut d) = front.basis(x);
+    let back = &hiding.back;
+    let inv_sigma = front.inv_sigma;
+    let (ng, nf) = (
+        Normal::at((x - hiding.g) * inv_sigma),
+        Normal::at((x - hiding.f) * inv_sigma),
+    );
+    let (pg, pf) = (ng.pdf * inv_sigma, nf.pdf * inv_sigma);
+    let shows = ng.cdf - nf.cdf;
+    row[1] -= shows;
+    row[2] += shows;
+    // ∂Φ((x − a)/σ)/∂σ = −φ((x − a)/σ)·z/σ; ∂Φ((x − e)/σ)/∂e = −φ/σ.
+    let shows_sigma = -pg * ng.z + pf * nf.z;
+    d[2][1] -= shows_sigma;
+    d[2][2] += shows_sigma;
+    if hiding.g_moves {
+        for slope in &mut d[..2] {
+            slope[1] += pg;
+            slope[2] -= pg;
+        }
+    }
+    if let Some([a, b]) = hiding.lit {
+        let t = (x - back.c) * back.inv_w;
+        let (s, inv_s) = (back.s, back.inv_s);
+        let linear = blurred_linear(
+            t,
+            s,
+            inv_s,
+            [a, b],
+            [Normal::at((a - t) * inv_s), Normal::at((b - t) * inv_s)],
+        );
+        // `S(b) − S(a)`: the half-disc up to its lit limit (or whole), less that up to `a`.
+        let table = table_value(t, &back.column);
+        let upper = if back.theta >= 0.0 {
+            table
+        } else {
+            let beyond = back.sliver.at(-t);
+            [
+                table[0] - beyond[0],
+                table[1] + beyond[1],
+                table[2] - beyond[2],
+            ]
+        };
+        let lower = match &hiding.cut {
+            Some((hidden, _)) => hidden.at(t, &back.column),
+            None => back.sliver.at(t),
+        };
+        let root = [0, 1, 2].map(|k| upper[k] - lower[k]);
+        let (sin, cos) = (back.sin, back.cos);
+        row[3] += sin * linear[0] + cos * root[0];
+        d[2][3] += (sin * linear[2] + cos * root[2]) * back.inv_w;
+        d[3][3] += cos * linear[0] - sin * root[0];
+        if let Some((_, integrand)) = hiding.cut {
+            for slope in &mut d[..2] {
+                slope[3] -= integrand * pg;
+            }
+        }
+    }
+    (row, d)
+}
+
+/// The other bar of a profile, shaped at one parameter point: beside the fitted bar, or
+/// behind it and partly hidden by it (then in the frame where it lies to the right: mirrored
+/// where it lies to the left, the fitted bar with it).
+enum Neighbour {
+    Beside(Shape),
+    Behind {
+        mirrored: bool,
+        front: Shape,
+        hiding: Box<Hiding>,
+    },
+}
+
+impl Neighbour {
+    fn new(other: &OtherBar, p: &SVector<f64, 4>) -> Neighbour {
+        let shape =
+            |c: f64, w: f64, theta: f64| Shape::new(&SVector::<f64, 4>::new(c, w, p[2], theta));
+        let theta = p[3] + other.ray_turn;
+        if !other.behind {
+            return Neighbour::Beside(shape(other.centre, other.half_width, theta));
+        }
+        let mirrored = other.centre < p[0];
+        let sign = if mirrored { -1.0 } else { 1.0 };
+        let front = shape(sign * p[0], p[1], sign * p[3]);
+        let hiding = Box::new(Hiding::new(
+            &front,
+            shape(sign * other.centre, other.half_width, sign * theta),
+        ));
+        Neighbour::Behind {
+            mirrored,
+            front,
+            hiding,
+        }
+    }
+}
+
+/// The basis at `x` of the bar `bar`, with the other bar where there is one.
+fn basis_with(bar: &Shape, neighbour: Option<&Neighbour>, x: f64) -> ([f64; 4], [[f64; 4]; 4]) {
+    match neighbour {
+        None => bar.basis(x),
+        Some(Neighbour::Beside(other)) => basis_beside(bar, Some(other), x),
+        Some(Neighbour::Behind {
+            mirrored: false,
+            front,
+            hiding,
+        }) => basis_hiding(front, hiding, x),
+        Some(Neighbour::Behind {
+            mirrored: true,
+            front,
+            hiding,
+        }) => {
+            // Mirrored: the backgrounds trade sides, and `c` and `θ` change sign.
+            let (mut row, mut d) = basis_hiding(front, hiding, -x);
+            row.swap(0, 1);
+            for (k, slope) in d.iter_mut().enumerate() {
+                slope.swap(0, 1);
+                if k == 0 || k == 3 {
+                    *slope = slope.map(|v| -v);
+                }
+            }
+            (row, d)
+        }
+    }
+}
+
+/// The basis at `x` for `p = (c, w, σ, θ)` with `other` behind or beside (the tests' entry).
+#[cfg(test)]
+fn basis_behind(x: f64, p: [f64; 4], other: &OtherBar) -> ([f64; 4], [[f64; 4]; 4]) {
+    let p = SVector::<f64, 4>::from(p);
+    basis_with(&Shape::new(&p), Some(&Neighbour::new(other, &p)), x)
+}
+
 /// The basis at `x` for `(c, w, σ, θ)` (the tests' entry).
 #[cfg(test)]
 fn basis(x: f64, c: f64, w: f64, sigma: f64, theta: f64) -> ([f64; 4], [[f64; 4]; 4]) {
@@ -546,12 +833,14 @@ impl Samples {
 /// Another bar beside the fitted one, held: its centre (signed, px, on the samples' axis),
 /// half-width, and the angle its viewing ray turns from the bar's towards it (rad): the light
 /// meets it at `θ` plus that angle (at 13 px and f = 780 px, 0.017 rad: two grey levels at
-/// its limb).
+/// its limb); and whether it lies behind the fitted bar, which hides the part of it the two
+/// share in the photo (else the two are apart, the floor between them).
 #[derive(Clone, Copy, Debug)]
 pub struct OtherBar {
     pub centre: f64,
     pub half_width: f64,
     pub ray_turn: f64,
+    pub behind: bool,
 }
 
 /// A fitted profile.
@@ -638,19 +927,12 @@ fn project(samples: &Samples, p: &SVector<f64, 4>) -> Option<Projection> {
     let mut normal = SMatrix::<f64, 4, 4>::zeros();
     let mut rhs = SVector::<f64, 4>::zeros();
     let shape = Shape::new(p);
-    let other = samples.other.map(|o| {
-        Shape::new(&SVector::<f64, 4>::new(
-            o.centre,
-            o.half_width,
-            p[2],
-            p[3] + o.ray_turn,
-        ))
-    });
+    let neighbour = samples.other.as_ref().map(|o| Neighbour::new(o, p));
     // Each bin's row weighted by the root of its count, its extra blur (its positions'
     // spread) added to first order; the slopes of that small term (second derivatives of the
     // basis) left out of the Jacobian.
     for i in 0..n {
-        let (mut row, d) = basis_beside(&shape, other.as_ref(), samples.x[i]);
+        let (mut row, d) = basis_with(&shape, neighbour.as_ref(), samples.x[i]);
         let extra = 0.5 * samples.spread[i] * shape.inv_sigma;
         let weight = samples.root_count[i];
         for (value, slope) in row.iter_mut().zip(d[2]) {
@@ -827,10 +1109,22 @@ pub fn fit(
     let contrast = (bar_level - (left + right) / 2.0).abs();
     let sin = p[3].sin();
     // At ξ = ∓1 the Lambert term is max(0, ∓sin θ) (the √ term vanishes).
-    let limb_contrast = [
+    let mut limb_contrast = [
         (inside + lambert * (-sin).max(0.0) - left).abs(),
         (inside + lambert * sin.max(0.0) - right).abs(),
     ];
+    // Beside a bar behind, where that bar shows beyond the limb: its level there, not the
+    // floor's.
+    if let Some(o) = samples.other.filter(|o| o.behind) {
+        let (k, sign) = if o.centre > p[0] { (1, 1.0) } else { (0, -1.0) };
+        let limb = p[0] + sign * p[1];
+        let xi = (limb - o.centre) / o.half_width;
+        if xi.abs() < 1.0 {
+            let (sin_b, cos_b) = (p[3] + o.ray_turn).sin_cos();
+            let shown = inside + lambert * (sin_b * xi + cos_b * (1.0 - xi * xi).sqrt()).max(0.0);
+            limb_contrast[k] = (inside + lambert * (sign * sin).max(0.0) - shown).abs();
+        }
+    }
     Some(ProfileFit {
         limb_contrast,
         centre: p[0],
@@ -858,9 +1152,20 @@ mod tests {
             } else if xi > 1.0 {
                 br
             } else {
-                a + k * (theta.sin() * xi + theta.cos() * (1.0 - xi * xi).sqrt()).max(0.0)
+                a + k * lambert(theta, xi)
             }
         };
+        rendered(radiance, psf, xs)
+    }
+
+    /// The Lambert term of a light at `theta` at `ξ` across a bar.
+    pub(super) fn lambert(theta: f64, xi: f64) -> f64 {
+        (theta.sin() * xi + theta.cos() * (1.0 - xi * xi).sqrt()).max(0.0)
+    }
+
+    /// A radiance across the bar, box-integrated over each 1-px sample at `xs` and blurred by a
+    /// Gaussian of `psf` (fine numerical convolution).
+    pub(super) fn rendered(radiance: impl Fn(f64) -> f64, psf: f64, xs: &[f64]) -> Vec<f64> {
         xs.iter()
             .map(|&x| {
                 let mut sum = 0.0;
@@ -964,8 +1269,93 @@ mod tests {
 }
 
 #[cfg(test)]
+mod behind_tests {
+    use super::tests::{lambert, rendered};
+    use super::*;
+
+    #[test]
+    fn a_bar_in_front_of_another_is_fitted_with_the_part_of_it_that_shows() {
+        // The front bar, and behind it the other bar of its leg, 3.2 px of it hidden: on the
+        // right, then on the left; the light on either side. (Measured: limbs within 0.0007 px;
+        // fitted alone, 0.9–8 px off.)
+        for (side, theta) in [(1.0, 0.3), (-1.0, 0.3), (1.0, -0.4)] {
+            let (c, w, psf) = (0.2, 6.3, 0.7);
+            let (w_back, turn) = (6.1, 0.01);
+            let c_back = c + side * (w + w_back - 3.2);
+            let radiance = |y: f64| {
+                let (xi, xi_back) = ((y - c) / w, (y - c_back) / w_back);
+                if xi.abs() <= 1.0 {
+                    50.0 + 150.0 * lambert(theta, xi)
+                } else if xi_back.abs() <= 1.0 {
+                    50.0 + 150.0 * lambert(theta + turn, xi_back)
+                } else {
+                    45.0
+                }
+            };
+            let xs: Vec<f64> = (-26..=26).map(|k| k as f64).collect();
+            let mut pixels = Vec::new();
+            for phase in [0.0, 0.25, 0.5, 0.75] {
+                let shifted: Vec<f64> = xs.iter().map(|x| x + phase).collect();
+                let values = rendered(radiance, psf, &shifted);
+                pixels.extend(shifted.into_iter().zip(values));
+            }
+            // Out to 3 px beyond the bar behind on its side, 4 px on the other.
+            let (low, high) = if side > 0.0 {
+                (c - w - 4.0, c_back + w_back + 3.0)
+            } else {
+                (c_back - w_back - 3.0, c + w + 4.0)
+            };
+            pixels.retain(|p| (low..=high).contains(&p.0));
+            let samples = Samples::binned(&pixels, 0.0);
+            let behind = OtherBar {
+                centre: c_back,
+                half_width: w_back,
+                ray_turn: turn,
+                behind: true,
+            };
+            let limbs_off = |samples: &Samples| {
+                let f = [-0.5, 0.0, 0.5]
+                    .into_iter()
+                    .filter_map(|start| fit(samples, c + 0.5, w * 0.9, 1.0, start, true))
+                    .min_by(|a, b| a.rms.total_cmp(&b.rms))
+                    .unwrap();
+                [
+                    f.centre - f.half_width - (c - w),
+                    f.centre + f.half_width - (c + w),
+                ]
+            };
+            let with = limbs_off(&samples.clone().beside(Some(behind)));
+            for off in with {
+                assert!(
+                    off.abs() < 0.005,
+                    "side {side} θ {theta}: a limb {off:.4} px off"
+                );
+            }
+            // Alone (the bar behind taken for a constant floor), the limb against it is well
+            // off: the case is one the model must carry.
+            let alone = limbs_off(&samples);
+            let k = usize::from(side > 0.0);
+            assert!(
+                alone[k].abs() > 0.1,
+                "side {side} θ {theta}: alone, the limb beside the bar behind {:.4} px off",
+                alone[k]
+            );
+        }
+    }
+}
+
+#[cfg(test)]
 mod basis_tests {
     use super::*;
+
+    /// `∫ f` from `a` to `b` by Simpson's rule on `steps` (even) intervals.
+    fn simpson(a: f64, b: f64, steps: usize, f: impl Fn(f64) -> f64) -> f64 {
+        let h = (b - a) / steps as f64;
+        let inner: f64 = (1..steps)
+            .map(|m| f(a + m as f64 * h) * if m % 2 == 1 { 4.0 } else { 2.0 })
+            .sum();
+        (f(a) + f(b) + inner) * h / 3.0
+    }
 
     #[test]
     fn the_table_holds_the_blurred_half_disc() {
@@ -998,6 +1388,92 @@ mod basis_tests {
                 (got - expected).abs() < 1e-12,
                 "t {t} s {s}: {got} vs {expected}"
             );
+        }
+    }
+
+    #[test]
+    fn the_hidden_part_is_the_half_disc_up_to_the_cut() {
+        // At the table's own `t` and `s` within it (no interpolation), cuts on both halves, kernels
+        // from the table's narrowest-but-one to wide.
+        for k in [2, 40, 70, 96] {
+            let s = column_s(k);
+            let column = Column::at(s);
+            for y in [-0.93, -0.5, -0.05, 0.0, 0.2, 0.8] {
+                let hidden = Hidden::new(s, y);
+                for i in (1..T_STEPS).step_by(29) {
+                    let t = table_t(i);
+                    let got = hidden.at(t, &column)[0];
+                    // ξ = sin φ from −π/2 to asin y (smooth in φ): Simpson's rule.
+                    let expected = simpson(-std::f64::consts::FRAC_PI_2, y.asin(), 40_000, |phi| {
+                        phi.cos().powi(2) * normal_pdf((t - phi.sin()) / s) / s
+                    });
+                    assert!(
+                        (got - expected).abs() < 1e-9,
+                        "s {s} cut {y} t {t}: {got} vs {expected}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_basis_behind_is_the_blurred_occluded_profile() {
+        // A bar 4.2 px wide at 0.3, the other behind it: overlapping it on the right or the
+        // left, a sliver of floor between the two, hidden whole; lights on both sides.
+        let (c, w) = (0.3, 4.2);
+        for (centre, half_width) in [(7.0, 4.0), (-6.0, 3.8), (8.7, 4.0), (1.0, 2.0)] {
+            for theta in [-0.5, 0.0, 0.4] {
+                let (sigma, turn) = (0.8, 0.02);
+                let other = OtherBar {
+                    centre,
+                    half_width,
+                    ray_turn: turn,
+                    behind: true,
+                };
+                let radiance = |y: f64| -> [f64; 4] {
+                    let (xi, xi_back) = ((y - c) / w, (y - centre) / half_width);
+                    if xi.abs() <= 1.0 {
+                        [0.0, 0.0, 1.0, tests::lambert(theta, xi)]
+                    } else if xi_back.abs() <= 1.0 {
+                        [0.0, 0.0, 1.0, tests::lambert(theta + turn, xi_back)]
+                    } else if y < c {
+                        [1.0, 0.0, 0.0, 0.0]
+                    } else {
+                        [0.0, 1.0, 0.0, 0.0]
+                    }
+                };
+                let mut breaks = [c - w, c + w, centre - half_width, centre + half_width];
+                breaks.sort_by(f64::total_cmp);
+                for x in [-9.0, -5.0, -4.0, -1.0, 3.0, 4.4, 5.0, 7.5, 11.0, 13.0] {
+                    let (row, _) = basis_behind(x, [c, w, sigma, theta], &other);
+                    // The radiance blurred over ±9 σ, by Simpson's rule between the limbs.
+                    let mut ends = vec![x - 9.0 * sigma];
+                    ends.extend(breaks.iter().filter(|b| (**b - x).abs() < 9.0 * sigma));
+                    ends.push(x + 9.0 * sigma);
+                    let expected: [f64; 4] = std::array::from_fn(|j| {
+                        ends.windows(2)
+                            .map(|ab| {
+                                // The ends' radiance from inside the piece.
+                                let middle = (ab[0] + ab[1]) / 2.0;
+                                simpson(ab[0], ab[1], 4000, |y| {
+                                    let inside = y + (middle - y) * 1e-9;
+                                    normal_pdf((x - y) / sigma) / sigma * radiance(inside)[j]
+                                })
+                            })
+                            .sum()
+                    });
+                    for j in 0..4 {
+                        // The table's interpolation, as in the Lambert test.
+                        let tolerance = if j == 3 { 2e-3 } else { 1e-6 };
+                        assert!(
+                            (row[j] - expected[j]).abs() < tolerance,
+                            "other at {centre} θ {theta} x {x}: b{j} {} vs {}",
+                            row[j],
+                            expected[j]
+                        );
+                    }
+                }
+            }
         }
     }
 
@@ -1065,7 +1541,48 @@ mod derivative_tests {
         }
     }
 
-    /// Alone, and beside another bar (its terms move with σ and θ).
+    /// Behind another bar: on either side, overlapping it or a sliver of floor between, the
+    /// light on either side; away from where the part that shows changes its form (the cut
+    /// meeting the lit limit or the other's limb).
+    #[test]
+    fn the_basis_behind_has_its_slopes() {
+        let (c, w) = (0.3, 4.2);
+        for (centre, half_width) in [(7.0, 4.0), (-6.0, 3.8), (8.7, 4.0)] {
+            for (sigma, theta) in [(0.9, 0.4), (1.3, -0.6), (0.7, 0.05)] {
+                let other = OtherBar {
+                    centre,
+                    half_width,
+                    ray_turn: 0.02,
+                    behind: true,
+                };
+                for x in [-6.0, -4.1, -3.7, -1.0, 0.2, 3.9, 4.6, 7.0, 9.5, 12.0] {
+                    let p = [c, w, sigma, theta];
+                    let (_, d) = basis_behind(x, p, &other);
+                    for k in 0..4 {
+                        let h = 1e-6;
+                        let (mut up, mut down) = (p, p);
+                        up[k] += h;
+                        down[k] -= h;
+                        let (a, _) = basis_behind(x, up, &other);
+                        let (b, _) = basis_behind(x, down, &other);
+                        for j in 0..4 {
+                            let numeric = (a[j] - b[j]) / (2.0 * h);
+                            // The table's slopes are its interpolant's (as above).
+                            let tolerance = if j == 3 { 2e-3 } else { 1e-6 };
+                            assert!(
+                                (d[k][j] - numeric).abs() < tolerance * (1.0 + numeric.abs()),
+                                "other at {centre}, x {x} σ {sigma} θ {theta}: ∂b{j}/∂p{k} {} vs {numeric}",
+                                d[k][j]
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Alone, beside another bar (its terms move with σ and θ), and in front of one on either
+    /// side.
     #[test]
     fn the_projection_jacobian_is_the_residuals_slope() {
         for other in [
@@ -1074,6 +1591,19 @@ mod derivative_tests {
                 centre: -10.5,
                 half_width: 4.2,
                 ray_turn: -0.013,
+                behind: false,
+            }),
+            Some(OtherBar {
+                centre: 7.1,
+                half_width: 3.9,
+                ray_turn: 0.011,
+                behind: true,
+            }),
+            Some(OtherBar {
+                centre: -6.4,
+                half_width: 4.1,
+                ray_turn: -0.012,
+                behind: true,
             }),
         ] {
             jacobian_matches_slope(other);
