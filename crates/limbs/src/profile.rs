@@ -1509,6 +1509,31 @@ mod basis_tests {
 mod derivative_tests {
     use super::*;
 
+    /// The slopes `basis` gives at `p = (c, w, σ, θ)` against central differences of its rows.
+    fn assert_slopes(p: [f64; 4], at: &str, basis: impl Fn([f64; 4]) -> ([f64; 4], [[f64; 4]; 4])) {
+        let (_, d) = basis(p);
+        for k in 0..4 {
+            let h = 1e-6;
+            let (mut up, mut down) = (p, p);
+            up[k] += h;
+            down[k] -= h;
+            let (a, b) = (basis(up).0, basis(down).0);
+            for j in 0..4 {
+                let numeric = (a[j] - b[j]) / (2.0 * h);
+                // The table's slopes are its interpolant's: a cell's chord, not the tangent
+                // (cells of 0.005 in t, 0.062 in ln s).
+                let tolerance = if j == 3 { 2e-3 } else { 1e-6 };
+                assert!(
+                    (d[k][j] - numeric).abs() < tolerance * (1.0 + numeric.abs()),
+                    "{at} σ {} θ {}: ∂b{j}/∂p{k} {} vs {numeric}",
+                    p[2],
+                    p[3],
+                    d[k][j]
+                );
+            }
+        }
+    }
+
     /// The analytic derivatives against central differences, on both light branches, near and
     /// away from the limbs.
     #[test]
@@ -1517,26 +1542,7 @@ mod derivative_tests {
         for (sigma, theta) in [(0.9, 0.4), (1.3, -0.6), (0.7, 0.0)] {
             for x in [-6.0, -4.1, -3.7, -1.0, 0.2, 3.9, 4.6, 7.0] {
                 let p = [c, w, sigma, theta];
-                let (_, d) = basis(x, p[0], p[1], p[2], p[3]);
-                for k in 0..4 {
-                    let h = 1e-6;
-                    let (mut up, mut down) = (p, p);
-                    up[k] += h;
-                    down[k] -= h;
-                    let (a, _) = basis(x, up[0], up[1], up[2], up[3]);
-                    let (b, _) = basis(x, down[0], down[1], down[2], down[3]);
-                    for j in 0..4 {
-                        let numeric = (a[j] - b[j]) / (2.0 * h);
-                        // The table's slopes are its interpolant's: a cell's chord, not the
-                        // tangent (cells of 0.005 in t, 0.062 in ln s).
-                        let tolerance = if j == 3 { 2e-3 } else { 1e-6 };
-                        assert!(
-                            (d[k][j] - numeric).abs() < tolerance * (1.0 + numeric.abs()),
-                            "x {x} σ {sigma} θ {theta}: ∂b{j}/∂p{k} {} vs {numeric}",
-                            d[k][j]
-                        );
-                    }
-                }
+                assert_slopes(p, &format!("x {x}"), |p| basis(x, p[0], p[1], p[2], p[3]));
             }
         }
     }
@@ -1557,25 +1563,9 @@ mod derivative_tests {
                 };
                 for x in [-6.0, -4.1, -3.7, -1.0, 0.2, 3.9, 4.6, 7.0, 9.5, 12.0] {
                     let p = [c, w, sigma, theta];
-                    let (_, d) = basis_behind(x, p, &other);
-                    for k in 0..4 {
-                        let h = 1e-6;
-                        let (mut up, mut down) = (p, p);
-                        up[k] += h;
-                        down[k] -= h;
-                        let (a, _) = basis_behind(x, up, &other);
-                        let (b, _) = basis_behind(x, down, &other);
-                        for j in 0..4 {
-                            let numeric = (a[j] - b[j]) / (2.0 * h);
-                            // The table's slopes are its interpolant's (as above).
-                            let tolerance = if j == 3 { 2e-3 } else { 1e-6 };
-                            assert!(
-                                (d[k][j] - numeric).abs() < tolerance * (1.0 + numeric.abs()),
-                                "other at {centre}, x {x} σ {sigma} θ {theta}: ∂b{j}/∂p{k} {} vs {numeric}",
-                                d[k][j]
-                            );
-                        }
-                    }
+                    assert_slopes(p, &format!("other at {centre}, x {x}"), |p| {
+                        basis_behind(x, p, &other)
+                    });
                 }
             }
         }
