@@ -703,7 +703,7 @@ pub fn measure_photo_in(
             let Some(o) = partner_of(&predicted, b) else {
                 continue;
             };
-            // A bar behind is held where predicted.
+            // A bar in front of the other keeps the one behind where predicted.
             if hides[b] || !pairs[b].iter().any(|p| p.with_partner) || pairs[o].len() < 3 {
                 continue;
             }
