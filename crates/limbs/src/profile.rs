@@ -352,8 +352,9 @@ const HIDDEN_PANELS: usize = 400;
 struct Hidden {
     mirrored: bool,
     inv_s: f64,
-    /// The reach of the nodes in `ξ`, for samples the kernel does not reach.
-    top: f64,
+    /// The nodes' highest `ξ` (the cut, or its mirror image), for samples the kernel does not
+    /// reach.
+    reach: f64,
     s: f64,
     xi: Vec<f64>,
     weight: Vec<f64>,
@@ -370,7 +371,7 @@ impl Hidden {
         let mut hidden = Hidden {
             mirrored,
             inv_s: 1.0 / s,
-            top: y,
+            reach: y,
             s,
             xi: Vec::with_capacity(6 * panels),
             weight: Vec::with_capacity(6 * panels),
@@ -395,7 +396,7 @@ impl Hidden {
 
     /// The integral over the nodes at `t` and its slopes in `t` and `s` (as the sliver's).
     fn nodes_at(&self, t: f64) -> [f64; 3] {
-        if self.xi.is_empty() || t > self.top + 6.5 * self.s || t < -1.0 - 6.5 * self.s {
+        if self.xi.is_empty() || t > self.reach + 6.5 * self.s || t < -1.0 - 6.5 * self.s {
             return [0.0; 3];
         }
         let mut sum = [0.0; 3];
