@@ -141,6 +141,47 @@ pub enum StationReject {
     PoorFit,
 }
 
+/// Where a station's pixels reach: the limbs expected `limb` px from its centre, the margin
+/// beyond them, and the shortest half of the floor towards a partner with which the pixels
+/// end halfway across it (px).
+struct Reach {
+    limb: f64,
+    margin: f64,
+    shortest: f64,
+}
+
+impl Reach {
+    fn of(s: &Station, how: &StationFit) -> Reach {
+        // At least 2.5 σ + 0.5 px of the floor's half in the first pass (the blur not known:
+        // `blur_px` taken), 2 σ once the blur is known. From a warm start, the margin of a blur
+        // 30 % above the start's (the most its fit may end at and keep it).
+        let (margin, shortest) = match how.shape {
+            Some((sigma, _)) => (margin_px(sigma), 2.0 * sigma),
+            None => (
+                how.warm
+                    .map_or(FIRST_MARGIN_PX, |(sigma, _)| margin_px(1.3 * sigma)),
+                2.5 * how.blur_px + 0.5,
+            ),
+        };
+        Reach {
+            // The limbs expected at `width_start` times the searched half-width (the search's
+            // limbs sit inside a shaded bar's).
+            limb: s.half_width * how.width_start,
+            margin,
+            shortest,
+        }
+    }
+}
+
+/// Whether the partner `how` places beside station `s` changes its fit: the floor between the
+/// two too narrow for the whole margin (the pixels end halfway across it, or reach into the
+/// partner, fitted beside the bar), or none.
+pub fn partner_matters(s: &Station, how: &StationFit) -> bool {
+    let Reach { limb, margin, .. } = Reach::of(s, how);
+    how.partner
+        .is_some_and(|p| (p.limb_px - limb) / 2.0 < margin)
+}
+
 /// Fits one station as `how` says: limbs, blur and light angle, or the limbs only with
 /// `(σ, θ)` held; from the searched centre and `how.width_start` times the searched
 /// half-width; on the pixels out to the margin beyond each limb. Towards a partner, the pixels
@@ -149,26 +190,17 @@ pub enum StationReject {
 pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPair, StationReject> {
     let StationFit {
         shape,
-        width_start,
         warm,
         partner,
         fit_partner,
-        blur_px,
         start,
+        ..
     } = *how;
-    // The limbs expected at `width_start` times the searched half-width (the search's limbs
-    // sit inside a shaded bar's).
-    let limb = s.half_width * width_start;
-    // At least 2.5 σ + 0.5 px of the floor's half in the first pass (the blur not known:
-    // `blur_px` taken), 2 σ once the blur is known. From a warm start, the margin of a blur
-    // 30 % above the start's (the most its fit may end at and keep it).
-    let (margin, shortest) = match shape {
-        Some((sigma, _)) => (margin_px(sigma), 2.0 * sigma),
-        None => (
-            warm.map_or(FIRST_MARGIN_PX, |(sigma, _)| margin_px(1.3 * sigma)),
-            2.5 * blur_px + 0.5,
-        ),
-    };
+    let Reach {
+        limb,
+        margin,
+        shortest,
+    } = Reach::of(s, how);
     let mut margins = [margin; 2];
     let mut other = None;
     if let Some(p) = partner {
@@ -413,6 +445,38 @@ pub fn fit_limb_line(camera: &Camera, points: &[(Vector2<f64>, f64)]) -> Option<
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_partner_matters_where_the_floor_is_narrower_than_two_margins() {
+        let s = Station {
+            s: 0.5,
+            centre: Vector2::new(400.0, 300.0),
+            normal: Vector2::new(0.0, 1.0),
+            half_width: 5.0,
+        };
+        // Held at 0.75 px of blur: the margin 2.75 px beyond each limb, which lie 5 px out.
+        let held = |limb_px: f64| StationFit {
+            shape: Some((0.75, 0.0)),
+            partner: Some(Partner {
+                side: 1,
+                limb_px,
+                half_width_px: 5.0,
+                behind: false,
+            }),
+            ..StationFit::default()
+        };
+        assert!(!partner_matters(&s, &StationFit::default()));
+        // Floors of 7 and 5.6 px: the whole margin fits in half of either.
+        assert!(!partner_matters(&s, &held(12.0)));
+        assert!(!partner_matters(&s, &held(10.6)));
+        // 5.4 px (the pixels end halfway), 1.5 px (the partner fitted beside), overlapping.
+        for limb_px in [10.4, 6.5, 3.0] {
+            assert!(
+                partner_matters(&s, &held(limb_px)),
+                "partner at {limb_px} px"
+            );
+        }
+    }
 
     /// Points on the line `y = 300 + 0.25 (x − 100)` every 5 px, with `std_px`, and a
     /// deterministic ripple of 0.02 px.

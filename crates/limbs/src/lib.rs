@@ -18,7 +18,8 @@ use legcal_model::{Joints, Side};
 use nalgebra::{Matrix6, Vector2, Vector3};
 
 use crate::fine::{
-    fit_limb_line, limb_pair, LimbLine, LimbPair, Partner, Photo, StationFit, MIN_FLOOR_PX,
+    fit_limb_line, limb_pair, partner_matters, LimbLine, LimbPair, Partner, Photo, StationFit,
+    MIN_FLOOR_PX,
 };
 use crate::predict::STATION_SPACING_PX;
 pub use crate::predict::{BarPrediction, Prior, Station};
@@ -691,12 +692,16 @@ pub fn measure_photo_in(
             .filter_map(|(s, how)| limb_pair(&photo, s, how).ok())
             .collect();
     }
-    // Where a bar was fitted together with its partner, the partner was placed as the search
-    // found it (its limbs where the gradient peaks, its width scaled by its first pass's
-    // ratio): fit again with the partner's limbs where its own latest fits put them, until
-    // the limbs move less than `PARTNER_SETTLED_PX` on average (the floor between the two
-    // and its grey level trade against each other, so each round moves the limbs only part of
-    // the way).
+    // Where a bar's partner changes its fits (fitted beside it, or the pixels ending halfway
+    // across the floor between), the partner was placed as the search found it (its limbs
+    // where the gradient peaks, its width scaled by its first pass's ratio): fit again with
+    // the partner's limbs where its own latest fits put them, until the limbs move less than
+    // `PARTNER_SETTLED_PX` on average (the floor between the two and its grey level trade
+    // against each other, so each round moves the limbs only part of the way). Also where
+    // only the partner's fits show it that close: in a second look of seed 31's legs/0016.png
+    // (an experiment on all photos), the search had placed leg 3's −1 bar too far from the +1
+    // for it to matter, so only the +1 was fitted again, and a limb of each bar stayed 0.19 px
+    // off (the first look: ≤ 0.03 px; with this, 0.03 px).
     for _ in 0..PARTNER_ROUNDS {
         let mut moved: f64 = 0.0;
         for b in 0..located.len() {
@@ -704,21 +709,30 @@ pub fn measure_photo_in(
                 continue;
             };
             // A bar in front of the other keeps the one behind where predicted.
-            if hides[b] || !pairs[b].iter().any(|p| p.with_partner) || pairs[o].len() < 3 {
+            if hides[b] || pairs[o].len() < 3 {
+                continue;
+            }
+            let placed = |s: &Station, how: &StationFit| StationFit {
+                partner: how
+                    .partner
+                    .and_then(|_| partner_from_fits(s, &pairs[o]))
+                    .or(how.partner),
+                ..*how
+            };
+            // Whether the partner matters is looked at every 5th station (it changes slowly
+            // along the bar; placed at every one, the partner took 5 % of the profile fits'
+            // instructions on the sample).
+            let matters = pairs[b].iter().any(|p| p.with_partner)
+                || hows[b]
+                    .iter()
+                    .step_by(5)
+                    .any(|(s, how)| partner_matters(s, how) || partner_matters(s, &placed(s, how)));
+            if !matters {
                 continue;
             }
             let refitted: Vec<LimbPair> = hows[b]
                 .iter()
-                .filter_map(|(s, how)| {
-                    let how = StationFit {
-                        partner: how
-                            .partner
-                            .and_then(|_| partner_from_fits(s, &pairs[o]))
-                            .or(how.partner),
-                        ..*how
-                    };
-                    limb_pair(&photo, s, &how).ok()
-                })
+                .filter_map(|(s, how)| limb_pair(&photo, s, &placed(s, how)).ok())
                 .collect();
             moved = moved.max(mean_limb_shift(&pairs[b], &refitted));
             pairs[b] = refitted;
