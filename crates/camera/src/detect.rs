@@ -32,7 +32,7 @@ pub struct BoardSpec {
 
 impl BoardSpec {
     /// Corner positions in the board frame, in OpenCV's detection order (row by row): corner
-    /// (i, j) at `((i − (cols−1)/2)·square, (j − (rows−1)/2)·square, 0)` (`DATASET.md`).
+    /// (i, j) at `((i − (cols−1)/2)·square, (j − (rows−1)/2)·square, 0)` (`docs/dataset.md`).
     pub fn object_points(&self) -> Vec<Point3<f64>> {
         let (c0, r0) = (
             (self.cols as f64 - 1.0) / 2.0,

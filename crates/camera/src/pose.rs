@@ -15,7 +15,7 @@ use crate::{opencv_error, CameraError};
 /// A board pose and how well it reprojects.
 #[derive(Clone, Debug)]
 pub struct BoardPose {
-    /// Board frame (`DATASET.md`) → camera frame.
+    /// Board frame (`docs/dataset.md`) → camera frame.
     pub cam_from_board: Isometry3<f64>,
     pub rms_px: f64,
     /// Covariance of the board origin in the camera frame (m²), from the corner residuals.

@@ -1,6 +1,6 @@
 //! `camera.json`: the calibrated intrinsics, their uncertainty, and the per-view diagnostics.
 //!
-//! Required keys (`DATASET.md`): `width`, `height`, `fx`, `fy`, `cx`, `cy`, `dist` (OpenCV
+//! Required keys (`docs/dataset.md`): `width`, `height`, `fx`, `fy`, `cx`, `cy`, `dist` (OpenCV
 //! order), `rms_px`, and the standard deviation of each intrinsic (`std`). legcal adds the full
 //! covariance over `(fx, fy, cx, cy, dist…)`, the projection uncertainty, the board, the views
 //! (worst first) and the files skipped; files from other tools need only the required keys.

@@ -1,4 +1,4 @@
-//! The files of a legcal dataset (`docs/dataset.md`, the contract of `DATASET.md`).
+//! The files of a legcal dataset (the contract: `docs/dataset.md`).
 //!
 //! - [`config`]: `i4.toml`, what the user knows before calibrating.
 //! - [`legs_csv`]: `legs.csv`, the encoder readings and pose set of each leg photo.

@@ -3,7 +3,7 @@
 //! Step 1 uses the locked groups: photos of set `lockj` whose `q_j` agree within
 //! [`LOCK_TOLERANCE_M`]; a set may hold several groups (the actuator locked at several
 //! positions), each of at least two photos with both bars of leg j seen. Steps 3 and 4 use every
-//! photo (`DATASET.md`: "every leg photo also counts as a pose for steps 2–4").
+//! photo (`docs/dataset.md`, `legs.csv`: which photos serve which step).
 
 use legcal_dataset::{Photo, PoseSet, Warning};
 use legcal_model::Side;

@@ -217,7 +217,7 @@ mod tests {
 
     #[test]
     fn paper_example_inverse_matches_the_design_note() {
-        // I4-MODEL.md: C_a = (0, 0.34, −0.8), δ = 0 gives q ≈ (−0.696, −0.872, −1.917, −2.089).
+        // docs/math/i4-kinematics.md: C_a = (0, 0.34, −0.8), δ = 0 gives q ≈ (−0.696, −0.872, −1.917, −2.089).
         let pose = Pose {
             c_a_in_base: Point3::new(0.0, 0.34, -0.8),
             delta: 0.0,

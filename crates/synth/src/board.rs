@@ -7,7 +7,7 @@
 //! reused for every board pose.
 //!
 //! The printed board has `(cols + 1) × (rows + 1)` squares around the inner corners of
-//! `DATASET.md`'s board frame, the square at the origin corner's lower-left dark, and a white
+//! `docs/dataset.md`'s board frame, the square at the origin corner's lower-left dark, and a white
 //! margin of one square; everything else is a uniform background.
 
 use legcal_lens::Camera;

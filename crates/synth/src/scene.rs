@@ -98,7 +98,7 @@ pub enum Shape {
 pub enum Surface {
     /// Uniform albedo in `[0, 1]`.
     Matte(f64),
-    /// A printed checkerboard (planes only): the board frame of `DATASET.md` is the plane's
+    /// A printed checkerboard (planes only): the board frame of `docs/dataset.md` is the plane's
     /// frame; dark and light albedos; outside the printed squares a light margin of one square.
     Checker { board: Board, dark: f64, light: f64 },
     /// Smooth value-noise texture (planes only): albedo `mean ± contrast`, feature size `scale`

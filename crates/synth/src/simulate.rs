@@ -1,4 +1,4 @@
-//! A whole synthetic dataset in the layout of `DATASET.md`: leg photos with their encoder
+//! A whole synthetic dataset in the layout of `docs/dataset.md`: leg photos with their encoder
 //! readings, checkerboard photos, a straightness line, `i4.toml`, `truth.json`, and beside them
 //! `truth-limbs.json` (every bar's analytic limb lines and their visible parts, per photo).
 //!
