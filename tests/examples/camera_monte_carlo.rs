@@ -49,21 +49,21 @@ fn main() {
         }
         let result = run(dir.path(), &spec, &CalibrationOptions::default(), &|| {}).unwrap();
         let c = compare_models(
-            &result.calibration.camera,
+            &result.calibration.intrinsics.camera,
             &camera,
             &result.uncertainty.grid,
         )
         .unwrap();
         let expected = result.uncertainty.expected_rms_px;
-        let fx_error = result.calibration.camera.fx - camera.fx;
+        let fx_error = result.calibration.intrinsics.camera.fx - camera.fx;
         println!(
             "trial {trial}: corner RMS {:.3} px, model difference {:.3} px, expected {:.3} px, fx error {:+.3} px (σ {:.3}), views used {}",
-            result.calibration.rms_px, c.rms_px, expected, fx_error, result.calibration.std[0],
+            result.calibration.rms_px, c.rms_px, expected, fx_error, result.calibration.intrinsics.std()[0],
             result.calibration.views.iter().filter(|v| v.used).count()
         );
         sum_actual += c.rms_px * c.rms_px;
         sum_expected += expected * expected;
-        fx_errors.push(fx_error / result.calibration.std[0]);
+        fx_errors.push(fx_error / result.calibration.intrinsics.std()[0]);
     }
     let z_rms = (fx_errors.iter().map(|z| z * z).sum::<f64>() / fx_errors.len() as f64).sqrt();
     println!(

@@ -25,8 +25,9 @@ fn main() {
         std::env::args().nth(2).expect("CAMERA.json"),
     ))
     .unwrap()
-    .camera()
-    .unwrap();
+    .intrinsics()
+    .unwrap()
+    .camera;
     let one_core_only: Option<usize> = match std::env::args().nth(3).as_deref() {
         Some("--one-core") => Some(
             std::env::args()

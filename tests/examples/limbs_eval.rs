@@ -24,10 +24,13 @@ fn main() {
             .expect("usage: limbs_eval DATASET [CAMERA.json] [--axes AXES.json]"),
     );
     let camera = match args.get(1) {
-        Some(path) => CameraFile::load(&PathBuf::from(path))
-            .unwrap()
-            .camera()
-            .unwrap(),
+        Some(path) => {
+            CameraFile::load(&PathBuf::from(path))
+                .unwrap()
+                .intrinsics()
+                .unwrap()
+                .camera
+        }
         None => legcal_tests::truth_camera(&dataset).unwrap(),
     };
     let report = match axes {

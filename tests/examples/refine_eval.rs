@@ -24,10 +24,11 @@ fn main() {
         .unwrap();
     let camera = CameraFile::load(camera_path).unwrap();
     let (four, _) = four_step(&photos).unwrap();
-    let focal = (camera.fx * camera.fy).sqrt();
+    let calibrated = camera.intrinsics().unwrap();
+    let focal = calibrated.camera.focal_px();
     let modes = [
         ("fixed", Intrinsics::Fixed),
-        ("prior", Intrinsics::prior_from(&camera).unwrap()),
+        ("prior", Intrinsics::prior(&calibrated).unwrap()),
         ("free", Intrinsics::Free),
     ];
     let e4 = errors(&four.params, &truth.params);

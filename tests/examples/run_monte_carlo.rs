@@ -71,8 +71,9 @@ fn main() {
             failed.push(dir.display().to_string());
             continue;
         };
-        let focal = (camera.fx * camera.fy).sqrt();
-        let intrinsics = Intrinsics::prior_from(&camera).unwrap();
+        let calibrated = camera.intrinsics().unwrap();
+        let focal = calibrated.camera.focal_px();
+        let intrinsics = Intrinsics::prior(&calibrated).unwrap();
 
         let options = Options::new(config.legs.geometry(), focal, intrinsics);
         let start = Start {

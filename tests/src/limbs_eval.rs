@@ -4,10 +4,11 @@
 
 use std::path::Path;
 
-use legcal_dataset::{legs_csv, BarObservation, I4Config};
+use legcal_dataset::{legs_csv, BarObservation};
 use legcal_lens::Camera;
-use legcal_limbs::{measure_photo_in, PhotoMeasurement, Prior, SearchRange, Workspace};
+use legcal_limbs::{PhotoMeasurement, SearchRange, Workspace};
 use legcal_model::Side;
+use legcal_pipeline::{look, Inputs};
 use legcal_synth::i4_scene::{BarTruth, LimbsFile};
 use nalgebra::{Vector2, Vector3};
 use rayon::prelude::*;
@@ -251,29 +252,16 @@ pub fn evaluate(
     camera: &Camera,
     range: &SearchRange,
 ) -> Result<LimbReport, String> {
-    let config = I4Config::load(&dataset.join("i4.toml")).map_err(|e| e.to_string())?;
-    let rows = legs_csv::load(&dataset.join("legs.csv")).map_err(|e| e.to_string())?;
-    let prior = Prior {
-        params: config.prior,
-        legs: config.legs.geometry(),
-        cam_from_base: config
-            .camera_prior
-            .and_then(|c| c.cam_from_base())
-            .ok_or("i4.toml has no usable [camera_prior]")?,
-        refined: false,
-    };
+    let inputs = Inputs::load(dataset).map_err(|e| e.to_string())?;
+    let prior = look::prior_of(&inputs).map_err(|e| e.to_string())?;
+    let rows = &inputs.rows;
     let started = std::time::Instant::now();
     let results: Vec<(String, Result<PhotoMeasurement, String>)> = rows
         .par_iter()
         .map_init(Workspace::default, |workspace, row| {
-            let measured = image::open(dataset.join(&row.image))
-                .map_err(|e| e.to_string())
-                .and_then(|img| {
-                    let grey = img.to_luma8();
-                    let pixels: Vec<f32> = grey.as_raw().iter().map(|&v| v as f32).collect();
-                    let measured =
-                        measure_photo_in(workspace, &pixels, camera, &prior, &row.q, range)
-                            .map_err(|e| e.to_string())?;
+            let path = dataset.join(&row.image);
+            let measured = look::measure_photo(workspace, &path, camera, &prior, &row.q, range)
+                .and_then(|(grey, measured)| {
                     if std::env::var("LEGCAL_DEBUG").is_ok() {
                         for (leg, side, why) in &measured.missing {
                             eprintln!(

@@ -46,7 +46,7 @@ fn calibrated_model_matches_the_true_one_within_its_reported_uncertainty() {
         square: 0.03,
     };
     let result = run(dir.path(), &spec, &CalibrationOptions::default(), &|| {}).unwrap();
-    let calibrated = &result.calibration.camera;
+    let calibrated = &result.calibration.intrinsics.camera;
     let used = result.calibration.views.iter().filter(|v| v.used).count();
     assert!(
         used >= VIEWS - 2,

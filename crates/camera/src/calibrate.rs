@@ -14,7 +14,7 @@
 
 use std::path::PathBuf;
 
-use legcal_lens::Camera;
+use legcal_lens::{CalibratedCamera, Camera};
 use nalgebra::{DMatrix, Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 use opencv::core::{
     Mat, MatTraitConst, Point2f, Point3f, Size, TermCriteria, TermCriteria_Type, Vector,
@@ -64,15 +64,12 @@ pub struct ViewResult {
 /// The calibrated camera and everything that tells how good it is.
 #[derive(Clone, Debug)]
 pub struct Calibration {
-    pub camera: Camera,
+    /// The intrinsics and the covariance of `(fx, fy, cx, cy, dist…)` (always present).
+    pub intrinsics: CalibratedCamera,
     /// RMS over all corners of the used views, px.
     pub rms_px: f64,
-    /// Standard deviations of `(fx, fy, cx, cy, dist…)` from the covariance below.
-    pub std: Vec<f64>,
-    /// OpenCV's own standard deviations, same layout (for comparison).
+    /// OpenCV's own standard deviations, the layout of `Camera::params` (for comparison).
     pub std_opencv: Vec<f64>,
-    /// Covariance of `(fx, fy, cx, cy, dist…)`.
-    pub covariance: DMatrix<f64>,
     pub views: Vec<ViewResult>,
     /// Corners of the used views (px), for the coverage of the uncertainty report.
     pub used_corners: Vec<Vector2<f64>>,
@@ -279,15 +276,13 @@ pub fn calibrate(
                 "the information matrix is singular: the views do not determine the intrinsics (tilt the board, fill the image)".to_string(),
             )
         })?;
-    let std = (0..covariance.nrows())
-        .map(|i| covariance[(i, i)].max(0.0).sqrt())
-        .collect();
     Ok(Calibration {
-        camera: fit.camera,
+        intrinsics: CalibratedCamera {
+            camera: fit.camera,
+            covariance: Some(covariance),
+        },
         rms_px,
-        std,
         std_opencv: fit.std,
-        covariance,
         views,
         used_corners,
     })

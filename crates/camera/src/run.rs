@@ -121,7 +121,8 @@ pub fn run(
 
 /// Projection uncertainty at the centre, edges and corners, and over the covered area.
 pub fn summarise_uncertainty(calibration: &Calibration) -> Option<UncertaintySummary> {
-    let camera = &calibration.camera;
+    let camera = &calibration.intrinsics.camera;
+    let covariance = calibration.intrinsics.covariance.as_ref()?;
     let (w, h) = (camera.width as f64 - 1.0, camera.height as f64 - 1.0);
     let grid = covered_grid(
         &calibration.used_corners,
@@ -145,10 +146,10 @@ pub fn summarise_uncertainty(calibration: &Calibration) -> Option<UncertaintySum
         Vector2::new(w, h),
     ];
     let largest = |queries: &[Vector2<f64>]| -> Option<f64> {
-        let (u, _) = projection_uncertainty(camera, &calibration.covariance, &grid, queries)?;
+        let (u, _) = projection_uncertainty(camera, covariance, &grid, queries)?;
         u.iter().map(|p| p.sigma_px).reduce(f64::max)
     };
-    let (_, expected_rms_px) = projection_uncertainty(camera, &calibration.covariance, &grid, &[])?;
+    let (_, expected_rms_px) = projection_uncertainty(camera, covariance, &grid, &[])?;
     Some(UncertaintySummary {
         expected_rms_px,
         centre_px: largest(&centre)?,

@@ -15,7 +15,7 @@ pub fn write_opencv_yaml(path: &Path, calibration: &Calibration) -> Result<(), C
         path: path.to_path_buf(),
         message: e.message,
     };
-    let camera = &calibration.camera;
+    let camera = &calibration.intrinsics.camera;
     let mut fs = FileStorage::new(path, FileStorage_Mode::WRITE as i32, "").map_err(write_error)?;
     if !fs.is_opened().map_err(write_error)? {
         return Err(CameraError::Write {

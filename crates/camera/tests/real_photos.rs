@@ -48,7 +48,8 @@ fn opencv_doc_left_photos_calibrate_like_opencv() {
     }
     assert!(result.skipped.is_empty(), "{:?}", result.skipped);
     assert_eq!(calibration.views.len(), 13);
-    let camera = &calibration.camera;
+    let camera = &calibration.intrinsics.camera;
+    let std = calibration.intrinsics.std();
     eprintln!(
         "rms {:.4} px, fx {:.2} fy {:.2} cx {:.2} cy {:.2}, used {} views; std fx {:.2} cx {:.2}",
         calibration.rms_px,
@@ -57,8 +58,8 @@ fn opencv_doc_left_photos_calibrate_like_opencv() {
         camera.cx,
         camera.cy,
         calibration.views.iter().filter(|v| v.used).count(),
-        calibration.std[0],
-        calibration.std[2]
+        std[0],
+        std[2]
     );
     assert!(
         calibration.rms_px <= RMS_TOLERANCE_PX,

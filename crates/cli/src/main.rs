@@ -11,8 +11,11 @@ mod simulate_cmd;
 mod synth_cmd;
 
 use std::process::ExitCode;
+use std::sync::Mutex;
 
 use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use legcal_dataset::output::Overwrite;
 
 /// Calibrate the kinematics of an I4 parallel robot from photos of its legs.
 #[derive(Parser, Debug)]
@@ -78,6 +81,84 @@ impl Outcome {
             eprintln!("quality gate failed: {gate}");
         }
         Outcome::GateFailed
+    }
+}
+
+/// `--force` as the file writers' policy.
+pub fn overwrite_of(force: bool) -> Overwrite {
+    if force {
+        Overwrite::Allow
+    } else {
+        Overwrite::Refuse
+    }
+}
+
+/// The pipeline's progress on stderr: a bar for each loop over photos, a line per stage.
+pub struct Progress {
+    bar: Mutex<Option<ProgressBar>>,
+    stages: bool,
+}
+
+impl Default for Progress {
+    fn default() -> Progress {
+        Progress::new()
+    }
+}
+
+impl Progress {
+    pub fn new() -> Progress {
+        Progress {
+            bar: Mutex::new(None),
+            stages: true,
+        }
+    }
+
+    /// Without the stage lines.
+    pub fn quiet_stages(self) -> Progress {
+        Progress {
+            stages: false,
+            ..self
+        }
+    }
+
+    fn with_bar(&self, f: impl FnOnce(&mut Option<ProgressBar>)) {
+        if let Ok(mut bar) = self.bar.lock() {
+            f(&mut bar);
+        }
+    }
+}
+
+impl legcal_pipeline::Observer for Progress {
+    fn begin(&self, what: &str, count: usize) {
+        let bar = ProgressBar::new(count as u64).with_style(
+            ProgressStyle::with_template(&format!(
+                "{what} {{bar:30}} {{pos}}/{{len}} photos {{elapsed}}"
+            ))
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        self.with_bar(|slot| *slot = Some(bar));
+    }
+
+    fn step(&self) {
+        self.with_bar(|slot| {
+            if let Some(bar) = slot {
+                bar.inc(1);
+            }
+        });
+    }
+
+    fn end(&self) {
+        self.with_bar(|slot| {
+            if let Some(bar) = slot.take() {
+                bar.finish_and_clear();
+            }
+        });
+    }
+
+    fn stage(&self, name: &str, seconds: f64) {
+        if self.stages {
+            eprintln!("{name}: {seconds:.1} s");
+        }
     }
 }
 

@@ -7,7 +7,8 @@
 
 use std::path::Path;
 
-use legcal_lens::Camera;
+use legcal_lens::{CalibratedCamera, Camera, LensError};
+use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 use crate::{read_text, DatasetError, ToolStamp};
@@ -93,16 +94,18 @@ impl CameraFile {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        file.camera().map_err(|e| DatasetError::Invalid {
+        file.intrinsics().map_err(|e| DatasetError::Invalid {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
         Ok(file)
     }
 
-    /// The camera model of these intrinsics.
-    pub fn camera(&self) -> Result<Camera, legcal_lens::LensError> {
-        Camera::new(
+    /// The camera of these intrinsics with their covariance: the file's full covariance, or
+    /// the standard deviations' squares on the diagonal when it has none (a file from another
+    /// tool).
+    pub fn intrinsics(&self) -> Result<CalibratedCamera, LensError> {
+        let camera = Camera::new(
             self.width,
             self.height,
             self.fx,
@@ -110,7 +113,61 @@ impl CameraFile {
             self.cx,
             self.cy,
             &self.dist,
-        )
+        )?;
+        let n = camera.params().len();
+        let covariance = match &self.covariance {
+            Some(rows) if rows.len() == n && rows.iter().all(|r| r.len() == n) => {
+                DMatrix::from_fn(n, n, |r, c| rows[r][c])
+            }
+            Some(rows) => {
+                return Err(LensError::CovarianceShape {
+                    rows: rows.len(),
+                    cols: rows.iter().map(Vec::len).max().unwrap_or(0),
+                    params: n,
+                })
+            }
+            None => {
+                let mut std = vec![self.std.fx, self.std.fy, self.std.cx, self.std.cy];
+                std.extend(self.std.dist.iter().copied());
+                std.resize(n, 0.0);
+                DMatrix::from_diagonal(&DVector::from_iterator(n, std.iter().map(|s| s * s)))
+            }
+        };
+        CalibratedCamera::new(camera, Some(covariance))
+    }
+
+    /// The file's record of a calibrated camera: intrinsics, the standard deviations and the
+    /// full covariance; the diagnostics (`rms_px`, views, board, …) are the caller's to fill.
+    pub fn of_intrinsics(intrinsics: &CalibratedCamera, rms_px: f64) -> CameraFile {
+        let camera = &intrinsics.camera;
+        let std = intrinsics.std();
+        CameraFile {
+            width: camera.width,
+            height: camera.height,
+            fx: camera.fx,
+            fy: camera.fy,
+            cx: camera.cx,
+            cy: camera.cy,
+            dist: camera.dist().to_vec(),
+            rms_px,
+            std: IntrinsicsStd {
+                fx: std[0],
+                fy: std[1],
+                cx: std[2],
+                cy: std[3],
+                dist: std[4..].to_vec(),
+            },
+            covariance: intrinsics.covariance.as_ref().map(|c| {
+                (0..c.nrows())
+                    .map(|r| (0..c.ncols()).map(|k| c[(r, k)]).collect())
+                    .collect()
+            }),
+            projection_uncertainty: None,
+            board: None,
+            views: Vec::new(),
+            skipped: Vec::new(),
+            tool: None,
+        }
     }
 
     pub fn to_json(&self) -> String {

@@ -56,12 +56,55 @@ pub struct Camera {
 pub enum LensError {
     #[error("distortion must have 4, 5 or 8 coefficients (OpenCV order k1 k2 p1 p2 [k3 [k4 k5 k6]]), got {0}")]
     DistortionLength(usize),
+    #[error("the intrinsics' covariance is {rows}×{cols} for {params} intrinsics (fx fy cx cy and the distortion coefficients)")]
+    CovarianceShape {
+        rows: usize,
+        cols: usize,
+        params: usize,
+    },
     #[error("intrinsic {name} = {value} is not usable: {reason}")]
     Intrinsic {
         name: &'static str,
         value: f64,
         reason: &'static str,
     },
+}
+
+/// A camera with what is known of its intrinsics' uncertainty: the one camera value the
+/// stages hand each other (the board calibration's result, the refinement's prior, the limb
+/// stage's camera), converted to and from files at the file boundary only.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CalibratedCamera {
+    /// The intrinsics.
+    pub camera: Camera,
+    /// Covariance of [`Camera::params`] (px², unitless for the distortion), in that order;
+    /// `None` when the intrinsics are taken as exact.
+    pub covariance: Option<DMatrix<f64>>,
+}
+
+impl CalibratedCamera {
+    /// A camera and the covariance of its [`Camera::params`] (`n × n`, `n` = 9 or 12).
+    pub fn new(camera: Camera, covariance: Option<DMatrix<f64>>) -> Result<Self, LensError> {
+        let n = camera.params().len();
+        if let Some(c) = &covariance {
+            if c.nrows() != n || c.ncols() != n {
+                return Err(LensError::CovarianceShape {
+                    rows: c.nrows(),
+                    cols: c.ncols(),
+                    params: n,
+                });
+            }
+        }
+        Ok(CalibratedCamera { camera, covariance })
+    }
+
+    /// Standard deviations of [`Camera::params`] from the covariance; zeros when exact.
+    pub fn std(&self) -> Vec<f64> {
+        match &self.covariance {
+            Some(c) => (0..c.nrows()).map(|i| c[(i, i)].max(0.0).sqrt()).collect(),
+            None => vec![0.0; self.camera.params().len()],
+        }
+    }
 }
 
 /// Largest normalised radius searched for the distortion's fold (about 84° off axis).
@@ -121,6 +164,12 @@ impl Camera {
         };
         camera.valid_radius = camera.find_fold();
         Ok(camera)
+    }
+
+    /// The focal length (px) that turns normalized image coordinates into pixel distances:
+    /// the geometric mean `√(fx·fy)`.
+    pub fn focal_px(&self) -> f64 {
+        (self.fx * self.fy).sqrt()
     }
 
     /// The distortion coefficients, OpenCV order (5 or 8).

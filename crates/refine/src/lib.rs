@@ -123,35 +123,19 @@ pub enum Intrinsics {
 }
 
 impl Intrinsics {
-    /// The board calibration of `camera.json` as the prior: its full covariance, or the
-    /// standard deviations when the file has none (a file from another tool).
-    pub fn prior_from(file: &legcal_dataset::CameraFile) -> Result<Intrinsics, RefineError> {
-        let camera = file
-            .camera()
-            .map_err(|e| RefineError::IntrinsicsCovariance {
-                reason: e.to_string(),
-            })?;
-        let n = camera.params().len();
-        let covariance = match &file.covariance {
-            Some(rows) if rows.len() == n && rows.iter().all(|r| r.len() == n) => {
-                DMatrix::from_fn(n, n, |r, c| rows[r][c])
-            }
-            Some(rows) => {
-                return Err(RefineError::IntrinsicsCovariance {
-                    reason: format!(
-                        "camera.json's covariance has {} rows for {n} intrinsics",
-                        rows.len()
-                    ),
-                })
-            }
-            None => {
-                let mut std = vec![file.std.fx, file.std.fy, file.std.cx, file.std.cy];
-                std.extend(file.std.dist.iter().copied());
-                std.resize(n, 0.0);
-                DMatrix::from_diagonal(&DVector::from_iterator(n, std.iter().map(|s| s * s)))
-            }
-        };
-        Ok(Intrinsics::Prior { camera, covariance })
+    /// The board calibration as the prior; a camera taken as exact (no covariance) has none.
+    pub fn prior(calibrated: &legcal_lens::CalibratedCamera) -> Result<Intrinsics, RefineError> {
+        let covariance =
+            calibrated
+                .covariance
+                .clone()
+                .ok_or_else(|| RefineError::IntrinsicsCovariance {
+                    reason: "the camera has no covariance".to_string(),
+                })?;
+        Ok(Intrinsics::Prior {
+            camera: calibrated.camera.clone(),
+            covariance,
+        })
     }
 
     /// `fixed`, `prior` or `free`.

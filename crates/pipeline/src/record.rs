@@ -1,0 +1,411 @@
+//! The result of a run, and what is made from it: `i4-params.json`, `axes.json`,
+//! `report.html` and the printed summary all read the one [`RunResult`].
+
+use legcal_dataset::{matrix_of, AxesFile, ParamsFile, ToolStamp};
+use legcal_model::{Params, PARAM_NAMES};
+use legcal_refine::Refined;
+use legcal_report::html::{self, ModeRow, ParamRow, PhotoRow, ReportInput};
+use serde_json::json;
+
+use crate::look::{overlay_name, scaled_photos, Identified, Measured};
+use crate::validation::Validation;
+use crate::{CameraStage, Inputs, IntrinsicsMode, Modes, RunOptions, Stages, Truth};
+
+/// A posteriori variance factor of the limb residuals above which the result is flagged: the
+/// limbs scatter `√25 = 5×` more than their covariance says (a model or association problem).
+pub const VARIANCE_FACTOR_GATE: f64 = 25.0;
+/// Largest share of limb lines the robust weights may set aside before the result is flagged.
+pub const DOWNWEIGHTED_GATE: f64 = 0.10;
+/// Largest share of leg photos excluded (no bar found) before the result is flagged.
+pub const EXCLUDED_GATE: f64 = 0.25;
+
+/// Everything a run found.
+#[derive(Clone, Debug)]
+pub struct RunResult {
+    /// The dataset folder, as given.
+    pub dataset: String,
+    /// The prior of i4.toml.
+    pub prior: Params,
+    /// The truth compared with.
+    pub truth: Option<Truth>,
+    /// The camera stage.
+    pub camera: CameraStage,
+    /// The limb stage, after the second look.
+    pub measured: Measured,
+    /// The four steps, the refinements and the second look.
+    pub identified: Identified,
+    /// The chosen treatment of the intrinsics.
+    pub mode: IntrinsicsMode,
+    /// The refinement in each treatment.
+    pub modes: Modes,
+    /// The validation.
+    pub validation: Validation,
+    /// Stage times.
+    pub stages: Stages,
+    /// Every warning, in order: camera, step 0, limb stage, refinement.
+    pub warnings: Vec<String>,
+    /// The limb lines the robust weights set aside, as sentences.
+    pub downweighted: Vec<String>,
+    /// The quality gates that failed, as sentences.
+    pub failed_gates: Vec<String>,
+    /// Whether overlays were written (into `overlays/` beside the report).
+    pub overlays: bool,
+    /// Wall time of the whole run (s).
+    pub seconds: f64,
+}
+
+impl RunResult {
+    /// Collects the stages' results; computes the gates and the down-weighted limbs.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn new(
+        inputs: &Inputs,
+        options: &RunOptions,
+        camera: CameraStage,
+        measured: Measured,
+        identified: Identified,
+        modes: Modes,
+        validation: Validation,
+        stages: Stages,
+        mut warnings: Vec<String>,
+        seconds: f64,
+    ) -> RunResult {
+        let refined = &identified.refined;
+        for name in &refined.photos_left_out {
+            warnings.push(format!(
+                "{name}: the four-step parameters cannot place the plate for its encoders; left out of the refinement"
+            ));
+        }
+        let failed_gates =
+            quality_gates(&camera, refined, measured.excluded.len(), inputs.rows.len());
+        let downweighted = downweighted(refined);
+        RunResult {
+            dataset: inputs.dataset.display().to_string(),
+            prior: inputs.config.prior,
+            truth: options.truth,
+            camera,
+            measured,
+            identified,
+            mode: options.intrinsics,
+            modes,
+            validation,
+            stages,
+            warnings,
+            downweighted,
+            failed_gates,
+            overlays: options.overlays.is_some(),
+            seconds,
+        }
+    }
+
+    /// The refined result.
+    pub fn refined(&self) -> &Refined {
+        &self.identified.refined
+    }
+
+    /// `axes.json`: the bars as the limb stage finally gave them, their covariances scaled by
+    /// the limb lines' a-posteriori variance factor so that they can be used on their own.
+    pub fn axes_file(&self) -> AxesFile {
+        AxesFile::from_photos(
+            &scaled_photos(&self.measured.photos, self.refined()),
+            Some(ToolStamp::of_this_process()),
+        )
+    }
+
+    /// `i4-params.json`.
+    pub fn params_file(&self) -> ParamsFile {
+        let (four, refined) = (&self.identified.four, self.refined());
+        let validation = &self.validation;
+        ParamsFile {
+            params: refined.params,
+            std: Some(refined.std),
+            prior: self.prior,
+            cam_from_base: matrix_of(&refined.cam_from_base),
+            method: "refined".to_string(),
+            residuals: json!({
+                "four_step": {"params": four.params, "report": four.report},
+                "refinement": {
+                    "intrinsics": self.mode.name(),
+                    "unknowns": refined.unknowns,
+                    "intrinsics_change": refined.intrinsics_change,
+                    "crb_sigma_px": 0.1,
+                    "variance_factor": refined.variance_factor,
+                    "solver": refined.report,
+                    "photos": refined.photos,
+                    "downweighted": self.downweighted,
+                },
+                "validation": {"displacements": validation.displacements, "across_line_of_sight": validation.lateral, "straightness": validation.straightness},
+                "second_look": {"photos": self.identified.look.photos, "improved": self.identified.look.improved},
+                "stages_s": self.stages.0,
+                "warnings": self.warnings,
+                "failed_gates": self.failed_gates,
+            }),
+            tool: ToolStamp::of_this_process(),
+        }
+    }
+
+    /// The parameter table: prior, four steps, refined, std, bounds, truth.
+    pub fn param_rows(&self) -> Vec<ParamRow> {
+        let (four, refined) = (&self.identified.four, self.refined());
+        (0..7)
+            .map(|i| ParamRow {
+                name: PARAM_NAMES[i].to_string(),
+                prior: self.prior.to_array()[i],
+                four_step: four.params.to_array()[i],
+                refined: refined.params.to_array()[i],
+                std: refined.std.to_array()[i],
+                crb: refined.crb.to_array()[i],
+                crb_nuisance_held: refined.crb_nuisance_held.to_array()[i],
+                truth: self.truth.map(|t| t.params.to_array()[i]),
+            })
+            .collect()
+    }
+
+    /// `report.html`; `command_line` is the run's.
+    pub fn report_html(&self, command_line: String) -> String {
+        let refined = self.refined();
+        let file = &self.camera.file;
+        let validation = &self.validation;
+        html::render(&ReportInput {
+            dataset: self.dataset.clone(),
+            command_line,
+            camera: crate::camera::table(file),
+            params: self.param_rows(),
+            nuisance: nuisance_rows(refined),
+            variance_factor: refined.variance_factor,
+            intrinsics_modes: self.mode_rows(),
+            chosen_mode: self.mode.name().to_string(),
+            focal_prior_std: (file.std.fx + file.std.fy)
+                / 2.0
+                / self.camera.intrinsics.camera.focal_px(),
+            photos: self.photo_rows(),
+            limb_residuals_px: refined.limbs.iter().flat_map(|l| l.ends_px).collect(),
+            downweighted: self.downweighted.clone(),
+            excluded: self.measured.excluded.clone(),
+            displacements: validation.displacements.clone(),
+            lateral: validation.lateral.clone(),
+            plate_sightings: validation.sightings.len(),
+            straightness: validation.straightness.clone(),
+            stages: self.stages.0.clone(),
+            failed_gates: self.failed_gates.clone(),
+            warnings: self.warnings.clone(),
+        })
+    }
+
+    fn mode_rows(&self) -> Vec<ModeRow> {
+        self.modes
+            .iter()
+            .map(|(mode, r)| ModeRow {
+                mode: mode.name().to_string(),
+                result: r.as_ref().map(|r| html::ModeResult {
+                    focal_scale: r.focal_scale_std.map(|std| (r.focal_scale, std)),
+                    params: r.params.to_array(),
+                    std: r.std.to_array(),
+                }),
+            })
+            .collect()
+    }
+
+    fn photo_rows(&self) -> Vec<PhotoRow> {
+        let overlay_dir = self.overlays.then_some("overlays");
+        self.refined()
+            .photos
+            .iter()
+            .map(|p| PhotoRow {
+                image: p.image.clone(),
+                limbs: p.limbs,
+                rms_px: p.rms_px,
+                worst_px: p.worst_px,
+                downweighted: p.downweighted,
+                overlay: overlay_dir.map(|d| format!("{d}/{}", overlay_name(&p.image, "jpg"))),
+            })
+            .collect()
+    }
+
+    /// What a user sees first: prior, four steps, refined ± std, the bound, the truth when
+    /// given, the nuisance unknowns and the validation's gaps.
+    pub fn summary(&self) -> String {
+        let rows = self.param_rows();
+        let mut text = param_table(&rows);
+        let refined = self.refined();
+        text.push_str(&format!(
+            "nuisance: edge bias {:+.4} px, effective radius {:.4} mm, focal scale {:+.2e}; limb residuals {:.2}× their expected size\n",
+            refined.edge_bias_px,
+            refined.radius_m * 1e3,
+            refined.focal_scale,
+            refined.variance_factor.sqrt()
+        ));
+        text.push_str(&validation_lines(&self.validation));
+        let look = &self.identified.look;
+        if !look.photos.is_empty() {
+            text.push_str(&format!(
+                "second look at {} photos from the refined estimate: {} improved\n",
+                look.photos.len(),
+                look.improved.len()
+            ));
+        }
+        text.push_str(&format!(
+            "{} bars in {} photos ({} excluded); {} limb lines, {} down-weighted; {:.1} s in all\n",
+            self.measured.bars_found,
+            self.measured.photos.len(),
+            self.measured.excluded.len(),
+            refined.limbs.len(),
+            self.downweighted.len(),
+            self.seconds
+        ));
+        text
+    }
+}
+
+/// The nuisance unknowns of the report and the intrinsics' change from the board calibration.
+fn nuisance_rows(refined: &Refined) -> Vec<(String, String)> {
+    let mut nuisance: Vec<(String, String)> = refined
+        .unknowns
+        .iter()
+        .filter(|u| u.crb_nuisance_held.is_none() && !u.name.starts_with("camera_mode"))
+        .map(|u| (u.name.to_string(), format!("{:.6} ± {:.6}", u.value, u.std)))
+        .collect();
+    nuisance.extend(refined.intrinsics_change.iter().map(|u| {
+        (
+            format!("change of {} (from the board calibration)", u.name),
+            format!("{:+.6} ± {:.6}", u.value, u.std),
+        )
+    }));
+    nuisance
+}
+
+/// The limb lines the robust weights set aside, as sentences.
+fn downweighted(refined: &Refined) -> Vec<String> {
+    refined
+        .limbs
+        .iter()
+        .filter(|l| l.weight < 1.0)
+        .map(|l| {
+            let what = if l.weight > 0.0 {
+                format!("weight {:.2}", l.weight)
+            } else {
+                "left out".to_string()
+            };
+            format!(
+                "{} leg {} side {:+} limb {} ({:.1}σ, {what})",
+                l.image, l.leg, l.side, l.limb, l.normalized
+            )
+        })
+        .collect()
+}
+
+/// The quality gates that failed, as sentences.
+fn quality_gates(
+    camera: &CameraStage,
+    refined: &Refined,
+    excluded: usize,
+    photos: usize,
+) -> Vec<String> {
+    let mut failed: Vec<String> = camera.failed_gate().into_iter().collect();
+    if refined.variance_factor > VARIANCE_FACTOR_GATE {
+        failed.push(format!(
+            "refinement: the limb residuals are {:.1}× their expected size (variance factor {:.1}, gate {VARIANCE_FACTOR_GATE})",
+            refined.variance_factor.sqrt(),
+            refined.variance_factor
+        ));
+    }
+    let down = refined.limbs.iter().filter(|l| l.weight < 1.0).count();
+    if down as f64 > DOWNWEIGHTED_GATE * refined.limbs.len() as f64 {
+        failed.push(format!(
+            "refinement: {down} of {} limb lines down-weighted as outliers (gate {:.0} %)",
+            refined.limbs.len(),
+            DOWNWEIGHTED_GATE * 100.0
+        ));
+    }
+    if excluded as f64 > EXCLUDED_GATE * photos as f64 {
+        failed.push(format!(
+            "legs: {excluded} of {photos} photos had no bar found (gate {:.0} %)",
+            EXCLUDED_GATE * 100.0
+        ));
+    }
+    failed
+}
+
+/// The parameter table of the summary (m; std, bound and errors in mm).
+fn param_table(rows: &[ParamRow]) -> String {
+    let with_truth = rows.iter().all(|r| r.truth.is_some());
+    let mut text = String::from("I4 parameters (m; std, bound and errors in mm)\n");
+    text.push_str(&format!(
+        "{:<5} {:>10} {:>10} {:>10} {:>8} {:>8}",
+        "", "prior", "four steps", "refined", "std", "CRB"
+    ));
+    if with_truth {
+        text.push_str(&format!(
+            " {:>10} {:>11} {:>11}",
+            "truth", "4-step err", "refined err"
+        ));
+    }
+    text.push('\n');
+    for r in rows {
+        text.push_str(&format!(
+            "{:<5} {:>10.5} {:>10.5} {:>10.5} {:>8.4} {:>8.4}",
+            r.name,
+            r.prior,
+            r.four_step,
+            r.refined,
+            r.std * 1e3,
+            r.crb * 1e3
+        ));
+        if let Some(t) = r.truth {
+            text.push_str(&format!(
+                " {:>10.5} {:>11.3} {:>11.4}",
+                t,
+                (r.four_step - t) * 1e3,
+                (r.refined - t) * 1e3
+            ));
+        }
+        text.push('\n');
+    }
+    text
+}
+
+/// The summary's lines on the plate displacements: each model's gaps, against the truth's,
+/// and across the line of sight.
+fn validation_lines(validation: &Validation) -> String {
+    let mut text = String::new();
+    if let Some(table) = &validation.displacements {
+        let parts: Vec<String> = table
+            .models
+            .iter()
+            .zip(&table.rms_m)
+            .map(|(m, r)| format!("{m} {:.3}", r * 1e3))
+            .collect();
+        text.push_str(&format!(
+            "plate displacement gaps, RMS mm: {} (the board's own noise: {:.3})\n",
+            parts.join(", "),
+            table.noise_rms_m * 1e3
+        ));
+        let against_truth: Vec<String> = ["four steps", "refined"]
+            .iter()
+            .filter_map(|m| {
+                table.between(m, "truth").map(|(rms, worst)| {
+                    format!("{m} {:.4} (largest {:.4})", rms * 1e3, worst * 1e3)
+                })
+            })
+            .collect();
+        if !against_truth.is_empty() {
+            text.push_str(&format!(
+                "  the models' displacements against the truth's, RMS mm: {}\n",
+                against_truth.join(", ")
+            ));
+        }
+    }
+    if let Some(table) = &validation.lateral {
+        let parts: Vec<String> = table
+            .models
+            .iter()
+            .zip(&table.rms_m)
+            .map(|(m, r)| format!("{m} {:.4}", r * 1e3))
+            .collect();
+        text.push_str(&format!(
+            "  across the line of sight, RMS mm: {} (the board's own noise: {:.4})\n",
+            parts.join(", "),
+            table.noise_rms_m * 1e3
+        ));
+    }
+    text
+}
