@@ -12,9 +12,10 @@
 
 use std::path::PathBuf;
 
-use legcal_dataset::{legs_csv, AxesFile, CameraFile, I4Config, ParamsFile, TruthFile};
+use legcal_dataset::{legs_csv, AxesFile, CameraFile, I4Config, TruthFile};
 use legcal_identify::four_step;
 use legcal_model::{Params, PARAM_NAMES};
+use legcal_pipeline::record::RunParamsFile;
 use legcal_refine::{refine, Intrinsics, Options, Start};
 use legcal_tests::{errors, ErrorStats};
 
@@ -36,25 +37,22 @@ fn main() {
                 failed.push(dir.display().to_string());
                 continue;
             };
-            let file: ParamsFile = serde_json::from_str(&text).unwrap();
-            let four_step: Params =
-                serde_json::from_value(file.residuals["four_step"]["params"].clone()).unwrap();
+            let file: RunParamsFile = serde_json::from_str(&text).unwrap();
+            let four_step: Params = file.residuals.four_step.params;
+            let refinement = file.residuals.refinement.unwrap();
             let std = file.std.unwrap().to_array();
             let e = errors(&file.params, &truth.params);
             four.push(errors(&four_step, &truth.params));
             refined.push(e);
             normalized.push(std::array::from_fn::<f64, 7, _>(|i| e[i] / std[i]));
-            let unknowns = file.residuals["refinement"]["unknowns"].clone();
             crb.push(std::array::from_fn::<f64, 7, _>(|i| {
-                unknowns[i]["crb"].as_f64().unwrap_or(f64::NAN)
+                refinement.unknowns[i].crb
             }));
             println!(
                 "{}: refined errors µm {:?}, variance factor {:.2}",
                 dir.display(),
                 e.map(|v| (v * 1e7).round() / 10.0),
-                file.residuals["refinement"]["variance_factor"]
-                    .as_f64()
-                    .unwrap_or(f64::NAN)
+                refinement.variance_factor
             );
             continue;
         }

@@ -7,7 +7,7 @@ use legcal_dataset::output::{check_writable, write_file, Overwrite};
 use legcal_dataset::{legs_csv, matrix_of, AxesFile, I4Config, ParamsFile, ToolStamp, Warning};
 use legcal_identify::{four_step_planned, plan, uncertainty, FourStep};
 use legcal_model::{Params, PARAM_NAMES};
-use serde_json::json;
+use legcal_pipeline::record::{FourStepRecord, RunRecord};
 
 use crate::Outcome;
 
@@ -87,11 +87,18 @@ pub fn run(args: &Args) -> Result<Outcome> {
         prior: config.prior,
         cam_from_base: matrix_of(&estimate.cam_from_base),
         method: "four_step".to_string(),
-        residuals: json!({
-            "four_step": estimate.report,
-            "warnings": warnings,
-            "failed_gates": gates,
-        }),
+        residuals: RunRecord {
+            four_step: FourStepRecord {
+                params: estimate.params,
+                report: estimate.report.clone(),
+            },
+            refinement: None,
+            validation: None,
+            second_look: None,
+            stages_s: Vec::new(),
+            warnings: warnings.iter().map(|w| w.to_string()).collect(),
+            failed_gates: gates.clone(),
+        },
         tool: ToolStamp::of_this_process(),
     };
     write_file(&out_file, &file.to_json(), overwrite)?;

@@ -34,9 +34,10 @@ impl ToolStamp {
     }
 }
 
-/// The content of `i4-params.json`.
+/// The content of `i4-params.json`; `R` is the type of its `residuals` (the pipeline's typed
+/// record; any JSON by default, for a reader that needs only the parameters).
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct ParamsFile {
+pub struct ParamsFile<R = serde_json::Value> {
     pub params: Params,
     /// Standard deviations (m); `null` when the inputs carried no covariance to propagate.
     pub std: Option<Params>,
@@ -45,12 +46,13 @@ pub struct ParamsFile {
     pub cam_from_base: [[f64; 4]; 4],
     /// Which estimate `params` is (`four_step`, later `refined`).
     pub method: String,
-    /// Per-step residuals and solver reports.
-    pub residuals: serde_json::Value,
+    /// Per-step residuals and solver reports, validation, warnings and failed gates.
+    pub residuals: R,
     pub tool: ToolStamp,
 }
 
-impl ParamsFile {
+impl<R: Serialize> ParamsFile<R> {
+    /// Pretty JSON.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_default()
     }

@@ -22,7 +22,7 @@ use legcal_dataset::{Photo, Warning};
 use legcal_model::frames::cam_from_base_from_axes;
 use legcal_model::Params;
 use nalgebra::Isometry3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 pub use plan::{lock_groups, plan, LockGroup, Plan, Reading, LOCK_TOLERANCE_M};
 
@@ -71,7 +71,7 @@ pub enum IdentifyError {
 }
 
 /// The report of the four steps.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct FourStepReport {
     pub step1: step1::Step1Report,
     pub step2: step2::Step2Report,

@@ -7,7 +7,7 @@
 
 use legcal_dataset::{Photo, PoseSet, Warning};
 use legcal_model::Side;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::IdentifyError;
 
@@ -16,7 +16,7 @@ use crate::IdentifyError;
 pub const LOCK_TOLERANCE_M: f64 = 1e-5;
 
 /// Photos of one actuator held at one position.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LockGroup {
     /// 0-based actuator index.
     pub actuator: usize,

@@ -19,7 +19,7 @@
 use legcal_dataset::Photo;
 use legcal_model::{Line3, Side};
 use nalgebra::{DMatrix, DVector, Matrix3, Point3, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::plan::LockGroup;
 use crate::IdentifyError;
@@ -29,7 +29,7 @@ use crate::IdentifyError;
 pub const MAX_STEP1_CONDITION: f64 = 1e8;
 
 /// The fit of one sphere centre to the axes through it.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct CentreFit {
     pub side: i8,
     pub lines: usize,
@@ -41,7 +41,7 @@ pub struct CentreFit {
 }
 
 /// One locked group's result.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct GroupReport {
     pub actuator: usize,
     pub q_locked: f64,
@@ -52,7 +52,7 @@ pub struct GroupReport {
 }
 
 /// What step 1 found and how well.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Step1Report {
     pub groups: Vec<GroupReport>,
     /// RMS distance of the joint centres from the two fitted parallel rail lines (m).

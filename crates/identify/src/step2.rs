@@ -17,12 +17,12 @@
 
 use legcal_lsq::{solve, Options, Report};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::IdentifyError;
 
 /// What step 2 found and how well.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Step2Report {
     /// Closed-form start `(q02, q03, q04, H)`, m.
     pub start: [f64; 4],

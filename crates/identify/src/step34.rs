@@ -25,7 +25,7 @@
 use legcal_dataset::Photo;
 use legcal_model::Side;
 use nalgebra::{Matrix3, Point3, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::step1::Step1;
 use crate::IdentifyError;
@@ -56,7 +56,7 @@ fn distance_quadratic(
 }
 
 /// What step 3 found.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Step3Report {
     /// Consecutive-pose differences used, per pair (1–2, 3–4).
     pub differences: [usize; 2],
@@ -167,7 +167,7 @@ fn std_dev(values: &[f64]) -> f64 {
 }
 
 /// What step 4 found.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Step4Report {
     /// Values of `|B1B2|/2`, `|B3B4|/2` used (count) and their standard deviation (m).
     pub s_count: usize,

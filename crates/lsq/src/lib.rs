@@ -11,7 +11,7 @@
 //! is solvable); [`covariance`] reports `None` for a rank-deficient information matrix.
 
 use nalgebra::{DMatrix, DVector};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Stopping rules.
 #[derive(Clone, Copy, Debug)]
@@ -39,7 +39,7 @@ impl Default for Options {
 }
 
 /// Why the solver stopped.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Termination {
     /// The gradient vanished.
@@ -59,7 +59,7 @@ pub enum Termination {
 }
 
 /// What happened during a solve.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Report {
     pub termination: Termination,
     pub initial_cost: f64,

@@ -2,12 +2,16 @@
 //! `report.html` and the printed summary all read the one [`RunResult`].
 
 use legcal_dataset::{matrix_of, AxesFile, ParamsFile, ToolStamp};
+use legcal_identify::FourStepReport;
+use legcal_lsq::Report;
 use legcal_model::{Params, PARAM_NAMES};
 use legcal_refine::Refined;
+use legcal_refine::{PhotoResidual, Unknown, CRB_SIGMA_PX};
 use legcal_report::html::{self, ModeRow, ParamRow, PhotoRow, ReportInput};
-use serde_json::json;
+use legcal_report::validate::{DisplacementTable, LateralTable, Straightness};
+use serde::{Deserialize, Serialize};
 
-use crate::look::{overlay_name, scaled_photos, Identified, Measured};
+use crate::look::{overlay_name, scaled_photos, Identified, Measured, SecondLook};
 use crate::validation::Validation;
 use crate::{CameraStage, Inputs, IntrinsicsMode, Modes, RunOptions, Stages, Truth};
 
@@ -18,6 +22,74 @@ pub const VARIANCE_FACTOR_GATE: f64 = 25.0;
 pub const DOWNWEIGHTED_GATE: f64 = 0.10;
 /// Largest share of leg photos excluded (no bar found) before the result is flagged.
 pub const EXCLUDED_GATE: f64 = 0.25;
+
+/// `i4-params.json`'s `residuals`: how the parameters were found and how good they are.
+/// `legcal identify` fills `four_step`, `warnings` and `failed_gates` only.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// The paper's four steps: their parameters and each step's report.
+    pub four_step: FourStepRecord,
+    /// The refinement, when there was one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refinement: Option<RefinementRecord>,
+    /// The validation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation: Option<ValidationRecord>,
+    /// What the second look did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub second_look: Option<SecondLook>,
+    /// Stage names and wall times (s).
+    #[serde(default)]
+    pub stages_s: Vec<(String, f64)>,
+    /// Every warning.
+    pub warnings: Vec<String>,
+    /// The quality gates that failed, as sentences.
+    pub failed_gates: Vec<String>,
+}
+
+/// The four steps' result.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FourStepRecord {
+    /// The four-step parameters (m, rad for the offsets' angles where applicable).
+    pub params: Params,
+    /// Each step's report.
+    pub report: FourStepReport,
+}
+
+/// The refinement's result beyond the parameters.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RefinementRecord {
+    /// The treatment of the intrinsics: `fixed`, `prior` or `free`.
+    pub intrinsics: String,
+    /// Every estimated unknown with its std and bound.
+    pub unknowns: Vec<Unknown>,
+    /// With the prior treatment: each intrinsic's change from the board calibration.
+    pub intrinsics_change: Vec<Unknown>,
+    /// The edge-point noise of the Cramér–Rao bound (px).
+    pub crb_sigma_px: f64,
+    /// χ² of the limb residuals over its degrees of freedom.
+    pub variance_factor: f64,
+    /// The last solve.
+    pub solver: Report,
+    /// Per photo, worst first.
+    pub photos: Vec<PhotoResidual>,
+    /// The limb lines the robust weights set aside, as sentences.
+    pub downweighted: Vec<String>,
+}
+
+/// The validation's tables.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ValidationRecord {
+    /// Plate displacement gaps per model.
+    pub displacements: Option<DisplacementTable>,
+    /// The gaps across the line of sight.
+    pub across_line_of_sight: Option<LateralTable>,
+    /// The straightness of the commanded line per model.
+    pub straightness: Vec<Option<Straightness>>,
+}
+
+/// `i4-params.json` as the pipeline writes and reads it.
+pub type RunParamsFile = ParamsFile<RunRecord>;
 
 /// Everything a run found.
 #[derive(Clone, Debug)]
@@ -112,7 +184,7 @@ impl RunResult {
     }
 
     /// `i4-params.json`.
-    pub fn params_file(&self) -> ParamsFile {
+    pub fn params_file(&self) -> RunParamsFile {
         let (four, refined) = (&self.identified.four, self.refined());
         let validation = &self.validation;
         ParamsFile {
@@ -121,24 +193,31 @@ impl RunResult {
             prior: self.prior,
             cam_from_base: matrix_of(&refined.cam_from_base),
             method: "refined".to_string(),
-            residuals: json!({
-                "four_step": {"params": four.params, "report": four.report},
-                "refinement": {
-                    "intrinsics": self.mode.name(),
-                    "unknowns": refined.unknowns,
-                    "intrinsics_change": refined.intrinsics_change,
-                    "crb_sigma_px": 0.1,
-                    "variance_factor": refined.variance_factor,
-                    "solver": refined.report,
-                    "photos": refined.photos,
-                    "downweighted": self.downweighted,
+            residuals: RunRecord {
+                four_step: FourStepRecord {
+                    params: four.params,
+                    report: four.report.clone(),
                 },
-                "validation": {"displacements": validation.displacements, "across_line_of_sight": validation.lateral, "straightness": validation.straightness},
-                "second_look": {"photos": self.identified.look.photos, "improved": self.identified.look.improved},
-                "stages_s": self.stages.0,
-                "warnings": self.warnings,
-                "failed_gates": self.failed_gates,
-            }),
+                refinement: Some(RefinementRecord {
+                    intrinsics: self.mode.name().to_string(),
+                    unknowns: refined.unknowns.clone(),
+                    intrinsics_change: refined.intrinsics_change.clone(),
+                    crb_sigma_px: CRB_SIGMA_PX,
+                    variance_factor: refined.variance_factor,
+                    solver: refined.report.clone(),
+                    photos: refined.photos.clone(),
+                    downweighted: self.downweighted.clone(),
+                }),
+                validation: Some(ValidationRecord {
+                    displacements: validation.displacements.clone(),
+                    across_line_of_sight: validation.lateral.clone(),
+                    straightness: validation.straightness.clone(),
+                }),
+                second_look: Some(self.identified.look.clone()),
+                stages_s: self.stages.0.clone(),
+                warnings: self.warnings.clone(),
+                failed_gates: self.failed_gates.clone(),
+            },
             tool: ToolStamp::of_this_process(),
         }
     }

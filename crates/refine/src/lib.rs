@@ -36,7 +36,7 @@ use legcal_lsq::{numeric_jacobian, solve, Options as SolverOptions, Report};
 use legcal_model::{bar_axis, direct, limb_plane_normals, LegGeometry, Params, Side};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix2, Translation3, UnitQuaternion};
 use nalgebra::{Vector2, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The unknowns, in the order of the full vector.
 pub const UNKNOWN_NAMES: [&str; FULL] = [
@@ -148,6 +148,9 @@ impl Intrinsics {
     }
 }
 
+/// The edge-point noise (px) [`Options::new`] computes the Cramér–Rao bound for.
+pub const CRB_SIGMA_PX: f64 = 0.1;
+
 /// What to estimate and how.
 #[derive(Clone, Debug)]
 pub struct Options {
@@ -174,7 +177,7 @@ impl Options {
             estimate_radius: true,
             estimate_edge_bias: true,
             huber_k: Some(3.0),
-            crb_sigma_px: 0.1,
+            crb_sigma_px: CRB_SIGMA_PX,
         }
     }
 }
@@ -204,9 +207,9 @@ pub struct Start {
 }
 
 /// One unknown's estimate, standard deviation and Cramér–Rao bounds.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Unknown {
-    pub name: &'static str,
+    pub name: String,
     pub value: f64,
     pub std: f64,
     /// Bound with every nuisance unknown estimated.
@@ -216,7 +219,7 @@ pub struct Unknown {
 }
 
 /// One limb line's residual at the estimate.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LimbResidual {
     pub image: String,
     /// 1-based leg, side ±1, limb 1 or 2 (the order of `axes.json`).
@@ -233,7 +236,7 @@ pub struct LimbResidual {
 }
 
 /// One photo's residuals.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PhotoResidual {
     pub image: String,
     pub limbs: usize,
@@ -669,7 +672,7 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         .iter()
         .enumerate()
         .map(|(k, &i)| Unknown {
-            name: UNKNOWN_NAMES[i],
+            name: UNKNOWN_NAMES[i].to_string(),
             value: full[i],
             std: covariance[(k, k)].sqrt(),
             crb: crb_covariance[(k, k)].sqrt(),
@@ -736,7 +739,7 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
                     .iter()
                     .zip(0..change.len())
                     .map(|(name, i)| Unknown {
-                        name,
+                        name: name.to_string(),
                         value: change[i],
                         std: cov_theta[(i, i)].max(0.0).sqrt(),
                         crb: f64::NAN,

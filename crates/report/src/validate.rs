@@ -13,7 +13,7 @@
 
 use legcal_model::{direct, Joints, Params};
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The plate board seen in one leg photo.
 #[derive(Clone, Debug)]
@@ -29,7 +29,7 @@ pub struct PlateBoardSighting {
 }
 
 /// One displacement: measured, and per parameter set the model's and the gap.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Displacement {
     pub from: String,
     pub to: String,
@@ -41,7 +41,7 @@ pub struct Displacement {
 }
 
 /// The displacement check for several parameter sets.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct DisplacementTable {
     pub models: Vec<String>,
     pub rows: Vec<Displacement>,
@@ -140,7 +140,7 @@ pub fn displacement_gaps(
 
 /// The displacement check across the line of sight, for several parameter sets with their
 /// camera poses.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LateralTable {
     pub models: Vec<String>,
     pub displacements: usize,
@@ -196,7 +196,7 @@ pub fn lateral_gaps(
 }
 
 /// Straightness of a recorded line through the direct model.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Straightness {
     pub model: String,
     pub points: usize,
