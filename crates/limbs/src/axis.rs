@@ -20,7 +20,9 @@ use crate::fine::LimbLine;
 /// An axis in the camera frame.
 #[derive(Clone, Copy, Debug)]
 pub struct Axis {
+    /// Unit direction.
     pub u: Vector3<f64>,
+    /// The axis's point nearest the optical centre, m.
     pub point: Vector3<f64>,
 }
 

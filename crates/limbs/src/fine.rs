@@ -27,19 +27,29 @@ fn margin_px(sigma: f64) -> f64 {
 /// A grey photo as `f32` rows, and the camera's focal length (px) for the angle between the
 /// viewing rays of two bars side by side.
 pub struct Photo<'a> {
+    /// Grey levels, row-major, `width × height`.
     pub pixels: &'a [f32],
+    /// Width, px.
     pub width: usize,
+    /// Height, px.
     pub height: usize,
+    /// The camera's focal length, px (the geometric mean of `fx` and `fy`).
     pub focal_px: f64,
 }
 
 /// The two limb points of one station, in pixels, and their standard deviations.
 #[derive(Clone, Copy, Debug)]
 pub struct LimbPair {
+    /// The first and the second limb's point (along the station's normal), pixels
+    /// (distorted).
     pub points: [Vector2<f64>; 2],
+    /// Their standard deviations along the normal, px.
     pub std_px: [f64; 2],
+    /// The profile's blur, px.
     pub sigma: f64,
+    /// The light angle in the bar's cross-section, from the viewing direction, rad.
     pub theta: f64,
+    /// RMS of the profile's residuals, grey levels.
     pub rms: f64,
     /// Fitted together with the partner beside it.
     pub with_partner: bool,
@@ -118,9 +128,13 @@ impl Default for StationFit {
 /// the bar hides part of it), placed where predicted.
 #[derive(Clone, Copy, Debug)]
 pub struct Partner {
+    /// 0: beyond the station's first limb; 1: beyond its second.
     pub side: usize,
+    /// Distance of the partner's near limb from the station's centre along its normal, px.
     pub limb_px: f64,
+    /// The partner's half-width, px.
     pub half_width_px: f64,
+    /// The partner lies behind the bar, placed where predicted.
     pub behind: bool,
 }
 
@@ -131,13 +145,19 @@ pub const MIN_FLOOR_PX: f64 = 0.5;
 /// Why a station gives no limb points.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StationReject {
+    /// The station's pixels would reach beyond the photo's border.
     NearImageBorder,
     /// Another bar too close beside it.
     Crowded,
+    /// None of the profile fit's starts gave a fit.
     NoFit,
+    /// The fitted width is outside 0.75–1.6 of the searched one.
     WrongWidth,
+    /// The fitted centre is more than 3 px from the searched one.
     Moved,
+    /// The bar, or one of its limbs, has too little contrast against the background.
     LowContrast,
+    /// The residual exceeds a quarter of the bar's contrast.
     PoorFit,
 }
 
@@ -291,10 +311,13 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
 /// (3×3, rank 2), from undistorted edge points.
 #[derive(Clone, Debug)]
 pub struct LimbLine {
+    /// Unit normal of the limb's plane through the optical centre, camera frame.
     pub normal: Vector3<f64>,
+    /// The normal's covariance (3×3, rank 2: in the plane's tangent space).
     pub covariance: Matrix3<f64>,
     /// RMS distance of the used points from the line, px.
     pub rms_px: f64,
+    /// Edge points the line used (after rejection).
     pub points_used: usize,
     /// The first and last used edge points projected on the line (undistorted normalized
     /// coordinates): the stretch of the limb that was measured.
@@ -312,7 +335,8 @@ pub struct LimbLine {
 /// weighted 100 times the others tilted the line 0.27 px off all of them).
 pub fn fit_limb_line(camera: &Camera, points: &[(Vector2<f64>, f64)]) -> Option<LimbLine> {
     let f = (camera.fx * camera.fy).sqrt();
-    let floor = (0.5 * crate::median(points.iter().map(|(_, std)| *std).collect())).max(0.01);
+    let floor =
+        (0.5 * crate::robust::median(points.iter().map(|(_, std)| *std).collect())).max(0.01);
     let rays: Vec<(Vector3<f64>, f64, Vector2<f64>)> = points
         .iter()
         .filter_map(|(p, std)| {

@@ -13,8 +13,11 @@ use crate::LimbsError;
 pub struct Station {
     /// Distance along the axis from the upper sphere centre, m.
     pub s: f64,
+    /// Centre of the bar's silhouette, pixels (distorted).
     pub centre: Vector2<f64>,
+    /// Unit normal of the bar in the image, from the first limb to the second.
     pub normal: Vector2<f64>,
+    /// Half-width of the silhouette, px.
     pub half_width: f64,
 }
 
@@ -23,10 +26,13 @@ pub struct Station {
 pub struct BarPrediction {
     /// 0-based leg.
     pub leg: usize,
+    /// Which bar of the leg's parallelogram.
     pub side: Side,
-    /// Upper sphere centre and direction (base → plate), camera frame.
+    /// Upper sphere centre, camera frame, m.
     pub top_in_cam: Point3<f64>,
+    /// Unit direction of the axis (base → plate), camera frame.
     pub u_in_cam: Vector3<f64>,
+    /// The stations along the bar, inside the photo, from the upper end.
     pub stations: Vec<Station>,
 }
 
@@ -37,9 +43,13 @@ pub struct BarPrediction {
 /// shows beside it.
 #[derive(Clone, Debug)]
 pub struct Prior {
+    /// The kinematic parameters.
     pub params: Params,
+    /// The legs' geometry (bar radius, m, among it).
     pub legs: LegGeometry,
+    /// The base frame's pose in the camera frame (base → camera), m.
     pub cam_from_base: Isometry3<f64>,
+    /// Whether this is a refinement of what a first look measured (a second look).
     pub refined: bool,
 }
 

@@ -774,6 +774,7 @@ pub struct Samples {
     value: Vec<f64>,
     root_count: Vec<f64>,
     spread: Vec<f64>,
+    /// The other bar beside the fitted one, held, where it lies within the samples.
     pub other: Option<OtherBar>,
 }
 
@@ -838,17 +839,24 @@ impl Samples {
 /// share in the photo (else the two are apart, the floor between them).
 #[derive(Clone, Copy, Debug)]
 pub struct OtherBar {
+    /// Its centre on the samples' axis (signed), px.
     pub centre: f64,
+    /// Its half-width, px.
     pub half_width: f64,
+    /// The angle its viewing ray turns from the bar's towards it, rad.
     pub ray_turn: f64,
+    /// It lies behind the fitted bar.
     pub behind: bool,
 }
 
 /// A fitted profile.
 #[derive(Clone, Copy, Debug)]
 pub struct ProfileFit {
+    /// The bar's centre on the samples' axis (signed, from the station's centre), px.
     pub centre: f64,
+    /// The bar's half-width: its limbs at `centre ∓ half_width`, px.
     pub half_width: f64,
+    /// The blur (Gaussian σ of the PSF and pixel), px.
     pub sigma: f64,
     /// Light angle in the bar's cross-section, rad.
     pub theta: f64,

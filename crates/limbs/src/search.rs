@@ -22,8 +22,10 @@ use crate::predict::{BarPrediction, Station};
 /// A grey image as `f32`, with its smoothed gradient.
 #[derive(Default)]
 pub struct Gradient {
-    /// The grid the gradient is stored on: every `step`-th pixel of the image.
+    /// The grid the gradient is stored on, every `step`-th pixel of the image: its width, in
+    /// grid points.
     pub width: usize,
+    /// The grid's height, in grid points.
     pub height: usize,
     step: usize,
     inv_step: f64,
@@ -583,6 +585,7 @@ pub struct Gradients {
 }
 
 impl Gradients {
+    /// The gradients of a grey photo (row-major, `width × height` px).
     pub fn new(image: &[f32], width: usize, height: usize) -> Gradients {
         let mut gradients = Gradients::default();
         gradients.update(image, width, height);
