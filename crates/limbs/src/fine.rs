@@ -265,7 +265,7 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
     // light angles (the angle has local minima), keeping the best; with one, hold it and fit
     // the limbs only;
     // but beside a partner, fit them from it: the bar's were found beside the partner as the
-    // search placed it, and they shift the limb between the two by up to 0.1 px (seed 31).
+    // search placed it, and would shift the limb between the two.
     let starts: &[(f64, f64)] = match (&shape, &warm) {
         (Some(held), _) | (None, Some(held)) => std::slice::from_ref(held),
         (None, None) => &[(1.0, -0.5), (1.0, 0.0), (1.0, 0.5)],

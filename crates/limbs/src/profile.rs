@@ -103,8 +103,8 @@ impl SqrtTable {
             // rest add 3e-14 in all), added node after node (each value sums its nodes in
             // their order). Along `t` the kernel is a Gaussian on an even grid: from one value
             // to the next it takes a factor that itself changes by the constant
-            // `e^{−Δt²/s²}`, so two multiplications a value instead of an exponential (the
-            // build was 0.4 G instructions), restarted from the exponential every 64 values
+            // `e^{−Δt²/s²}`, so two multiplications a value instead of an exponential,
+            // restarted from the exponential every 64 values
             // (the products' rounding then stays below 1e-14 of the kernel's peak).
             let dt = 2.0 * T_MAX / T_STEPS as f64;
             let turn = (-(dt * dt) / (s * s)).exp();
@@ -1042,11 +1042,10 @@ fn descend(
             let mut q = p + step;
             clamp(&mut q);
             // A Gauss–Newton step this short ends the descent where it lands, without a
-            // projection there (that last projection was a quarter of all); the projection
-            // kept is the one it started from, within `FINISHED_STEP` of it. Not beside a
-            // partner: there the floor between the two and its grey level trade against each
-            // other, the valley is flat, and a short step is not yet the end (seed 31's limbs
-            // beside partners moved 0.01–0.025 px, its depth RMS 1.20 → 1.22 mm).
+            // projection there (projections are the descent's cost); the projection kept is
+            // the one it started from, within `FINISHED_STEP` of it. Not beside a partner:
+            // there the floor between the two and its grey level trade against each other,
+            // the valley is flat, and a short step is not yet the end.
             if samples.other.is_none() && lambda <= 1e-2 && step.norm() < FINISHED_STEP {
                 return Some((q, at_p, jacobian));
             }
