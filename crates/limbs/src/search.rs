@@ -14,16 +14,25 @@
 //! (σ 5 px for 6 px steps), keep the best few local maxima, and look again around each at
 //! half the step on a sharper gradient; the narrow stages step coarse, then fine around the
 //! best.
+//!
+//! Here: the photo's gradients and the bar scores on them; the stages themselves: [`locate`]
+//! (`search/locate.rs`).
+
+mod locate;
 
 use nalgebra::{Rotation2, Vector2};
 
-use crate::predict::{BarPrediction, Station};
+use crate::predict::Station;
+
+pub use locate::locate;
 
 /// A grey image as `f32`, with its smoothed gradient.
 #[derive(Default)]
 pub struct Gradient {
-    /// The grid the gradient is stored on: every `step`-th pixel of the image.
+    /// The grid the gradient is stored on, every `step`-th pixel of the image: its width, in
+    /// grid points.
     pub width: usize,
+    /// The grid's height, in grid points.
     pub height: usize,
     step: usize,
     inv_step: f64,
@@ -99,7 +108,7 @@ impl Gradient {
     #[inline(always)]
     fn at_cell(&self, p: Vector2<f64>) -> Vector2<f64> {
         // Truncation is the floor here (negative coordinates are outside): `floor` itself is a
-        // call into libm without SSE 4.1, 3 % of the limb stage.
+        // call into libm without SSE 4.1, too dear in this hot lookup.
         if !(p.x >= 0.0 && p.y >= 0.0 && p.x < self.width as f64 && p.y < self.height as f64) {
             return Vector2::zeros();
         }
@@ -167,7 +176,7 @@ fn every_step(
     out: &mut Vec<f32>,
 ) -> (usize, usize) {
     out.clear();
-    // Row by row (one flattened iterator over all rows was 38 instructions a pixel).
+    // Row by row: fewer instructions a pixel than one flattened iterator over all rows.
     for row in image.chunks_exact(width).step_by(step) {
         out.extend(row.iter().step_by(step));
     }
@@ -583,6 +592,7 @@ pub struct Gradients {
 }
 
 impl Gradients {
+    /// The gradients of a grey photo (row-major, `width × height` px).
     pub fn new(image: &[f32], width: usize, height: usize) -> Gradients {
         let mut gradients = Gradients::default();
         gradients.update(image, width, height);
@@ -607,424 +617,6 @@ impl Gradients {
         scratch.half = half;
         self.coarse.differentiate(&scratch.smooth, w, h, 2);
         self.coarse_phases.update(&self.coarse, 3);
-    }
-}
-
-/// The `count` best local maxima of `scores` on a grid of `shape` (row-major, the last
-/// dimension fastest), a point being a maximum when no neighbour (in every dimension,
-/// diagonals included) scores more.
-fn grid_maxima<const D: usize>(shape: [usize; D], scores: &[f64], count: usize) -> Vec<[usize; D]> {
-    let index_of = |c: &[usize; D]| c.iter().zip(&shape).fold(0, |i, (c, n)| i * n + c);
-    let coordinates = |i| grid_point(shape, i);
-    debug_assert_eq!(scores.len(), shape.iter().product::<usize>());
-    let mut maxima: Vec<(f64, [usize; D])> = Vec::new();
-    for (i, &score) in scores.iter().enumerate() {
-        let c = coordinates(i);
-        let mut highest = true;
-        // Every neighbour: offsets in {−1, 0, 1}^D.
-        for code in 0..3usize.pow(D as u32) {
-            let mut n = c;
-            let mut code = code;
-            let mut inside = true;
-            for d in 0..D {
-                let step = code % 3;
-                code /= 3;
-                match step {
-                    0 if n[d] == 0 => inside = false,
-                    0 => n[d] -= 1,
-                    2 if n[d] + 1 == shape[d] => inside = false,
-                    2 => n[d] += 1,
-                    _ => {}
-                }
-            }
-            if inside && n != c && scores[index_of(&n)] > score {
-                highest = false;
-                break;
-            }
-        }
-        if highest {
-            maxima.push((score, c));
-        }
-    }
-    maxima.sort_by(|a, b| b.0.total_cmp(&a.0));
-    maxima.into_iter().take(count).map(|m| m.1).collect()
-}
-
-/// The coordinates of the `i`-th point of a grid of `shape` (row-major, the last dimension
-/// fastest).
-fn grid_point<const D: usize>(shape: [usize; D], mut i: usize) -> [usize; D] {
-    let mut c = [0; D];
-    for d in (0..D).rev() {
-        c[d] = i % shape[d];
-        i /= shape[d];
-    }
-    c
-}
-
-/// The offset of `offsets` that `score` ranks highest (the last of equal ones), 0 for none.
-fn best_offset(offsets: std::ops::RangeInclusive<i32>, score: impl Fn(i32) -> f64) -> i32 {
-    offsets
-        .map(|o| (score(o), o))
-        .max_by(|a, b| a.0.total_cmp(&b.0))
-        .map_or(0, |(_, o)| o)
-}
-
-/// Local maxima of the wide stages looked at again.
-const CANDIDATES: usize = 8;
-
-/// The bars' stations moved to where the photo shows them, in the prediction's order.
-pub fn locate(
-    gradients: &Gradients,
-    predicted: &[BarPrediction],
-    range: &SearchRange,
-    image_centre: Vector2<f64>,
-) -> Vec<Vec<Station>> {
-    let Gradients {
-        fine,
-        broad,
-        coarse,
-        coarse_phases,
-        ..
-    } = gradients;
-    let bars: Vec<&[Station]> = predicted.iter().map(|b| b.stations.as_slice()).collect();
-    // 1. The whole photo: 6 px and 1° over the range on the coarse gradient, every 12th
-    //    station; 3 px and 0.5° around the best maxima on the broad one, every 6th; 1 px and
-    //    0.25° around the best on the fine one, every 6th (every 3rd found the same bars on
-    //    nine renders: stage 2 places each leg again).
-    // Every bar's limb points and signed normals at every `step`-th station, moved by `m`:
-    // what the shifted scores take.
-    let limbs_moved = |m: &Move, step: usize| -> Vec<Vec<(Vector2<f64>, Vector2<f64>)>> {
-        let rotation = Rotation2::new(m.angle);
-        bars.iter()
-            .map(|stations| {
-                stations
-                    .iter()
-                    .step_by(step)
-                    .flat_map(|s| limb_points(&m.apply(s, &rotation)))
-                    .collect()
-            })
-            .collect()
-    };
-    let whole = |angle_deg: f64, shift: Vector2<f64>| Move {
-        pivot: image_centre,
-        angle: angle_deg.to_radians(),
-        shift,
-        ..Move::identity()
-    };
-    let n_shift = (range.shift_px / 6.0).round().max(0.0) as usize;
-    let n_rot = range.rotation_deg.round().max(0.0) as usize;
-    let shape = [2 * n_rot + 1, 2 * n_shift + 1, 2 * n_shift + 1];
-    let at = |[r, i, k]: [usize; 3]| {
-        (
-            r as f64 - n_rot as f64,
-            Vector2::new(i as f64 - n_shift as f64, k as f64 - n_shift as f64) * 6.0,
-        )
-    };
-    // Each rotation's shifts at once: whole grid cells of the coarse gradient.
-    let mut scores = Vec::with_capacity(shape.iter().product());
-    for r in 0..shape[0] {
-        let limbs = limbs_moved(&whole(r as f64 - n_rot as f64, Vector2::zeros()), 12);
-        scores.extend(coarse_phases.shifted_scores(&limbs, n_shift, coarse.step));
-    }
-    // Around each maximum, each rotation's 3-px shifts at once (3 cells of the broad
-    // gradient).
-    let mut best = (f64::NEG_INFINITY, Move::identity());
-    for c in grid_maxima(shape, &scores, CANDIDATES) {
-        let (angle, shift) = at(c);
-        for dr in [-0.5, 0.0, 0.5] {
-            let m = whole(angle + dr, shift);
-            let scores = broad.shifted_scores(&limbs_moved(&m, 6), 1, 3);
-            for (index, &score) in scores.iter().enumerate() {
-                if score > best.0 {
-                    let moved = shift + shift_of(index, 1) * 3.0;
-                    best = (score, whole(angle + dr, moved));
-                }
-            }
-        }
-    }
-    let coarse_best = best.1;
-    // Each rotation's 1-px shifts at once, whole cells of the fine gradient.
-    let mut best = (f64::NEG_INFINITY, coarse_best);
-    for r in -4..=4 {
-        let turned = Move {
-            angle: coarse_best.angle + (r as f64 * 0.25).to_radians(),
-            ..coarse_best
-        };
-        let scores = fine.shifted_scores(&limbs_moved(&turned, 6), 3, 1);
-        for (index, &score) in scores.iter().enumerate() {
-            if score > best.0 {
-                let shift = coarse_best.shift + shift_of(index, 3);
-                best = (score, Move { shift, ..turned });
-            }
-        }
-    }
-    let global = best.1;
-    let mut placed: Vec<Vec<Station>> = bars.iter().map(|s| moved(s, &global)).collect();
-
-    // 2. Each leg, both bars together: 6 px and 1° over the range on the coarse gradient,
-    //    every 12th station, as the whole photo's (every 6th found the same bars on nine
-    //    renders; the bars' width not varied); 3 px and 0.5° around the best maxima on the
-    //    broad one, the width too, every 6th (every 3rd found two bars fewer on seed 31's
-    //    22 photos and the same elsewhere); then, on the fine gradient, the leg's rotation
-    //    and width with each bar's own offset, every 4th (the offsets over ±8 px at the
-    //    searched width, the other widths within 2 px of the best: the same placements on
-    //    nine renders as the full grid, in 52 scores a rotation instead of 119).
-    for leg in 0..4 {
-        let members: Vec<usize> = (0..predicted.len())
-            .filter(|&b| predicted[b].leg == leg && !placed[b].is_empty())
-            .collect();
-        if members.is_empty() {
-            continue;
-        }
-        let all: Vec<&Station> = members.iter().flat_map(|&b| placed[b].iter()).collect();
-        let pivot = all.iter().map(|s| s.centre).sum::<Vector2<f64>>() / all.len() as f64;
-        let mean_normal = all.iter().map(|s| s.normal).sum::<Vector2<f64>>();
-        if mean_normal.norm() < 1e-9 {
-            continue;
-        }
-        let normal = mean_normal.normalize();
-        let n_off = (range.leg_offset_px / 6.0).round().max(0.0) as usize;
-        let n_rot = range.leg_rotation_deg.round().max(0.0) as usize;
-        let factors = [0.85, 1.0, 1.15];
-        let widths = [0.8, 1.0, 1.25];
-        // The coarse grid leaves the width at the prediction's: a width 20 % off moves the
-        // limbs by ~1 px, which the coarse gradient (σ 5 px) does not tell apart.
-        let shape = [2 * n_rot + 1, 2 * n_off + 1, factors.len()];
-        let at = |c: [usize; 3]| LegMove {
-            angle_deg: c[0] as f64 - n_rot as f64,
-            offset: (c[1] as f64 - n_off as f64) * 6.0,
-            spacing: factors[c[2]],
-            width: 1.0,
-        };
-        let mut best = (f64::NEG_INFINITY, LegMove::identity());
-        // The grid a rotation and spacing at a time, each bar's stations moved once for all
-        // the offsets.
-        let offsets: Vec<f64> = (0..shape[1]).map(|i| at([0, i, 0]).offset).collect();
-        let mut scores = vec![0.0; shape.iter().product()];
-        for r in 0..shape[0] {
-            for f in 0..shape[2] {
-                let m = LegMove {
-                    offset: 0.0,
-                    ..at([r, 0, f])
-                }
-                .apply(pivot, normal);
-                for &b in &members {
-                    let at = coarse.offset_scores(&placed[b], &m, 12, normal, &offsets);
-                    for (i, score) in at.iter().enumerate() {
-                        scores[(r * shape[1] + i) * shape[2] + f] += score;
-                    }
-                }
-            }
-        }
-        // Around each maximum, the three offsets of each rotation, spacing and width at once.
-        let d_offs = [-3.0, 0.0, 3.0];
-        for c in grid_maxima(shape, &scores, CANDIDATES) {
-            let start = at(c);
-            for dr in [-0.5, 0.0, 0.5] {
-                // [spacing][width][offset]
-                let mut at_offsets = [[[0.0; 3]; 3]; 3];
-                for (i, &spacing) in factors.iter().enumerate() {
-                    for (j, &width) in widths.iter().enumerate() {
-                        let p = LegMove {
-                            angle_deg: start.angle_deg + dr,
-                            offset: start.offset,
-                            spacing,
-                            width,
-                        };
-                        let m = p.apply(pivot, normal);
-                        for &b in &members {
-                            let scores = broad.offset_scores(&placed[b], &m, 6, normal, &d_offs);
-                            for (total, score) in at_offsets[i][j].iter_mut().zip(scores) {
-                                *total += score;
-                            }
-                        }
-                    }
-                }
-                for (k, &d_off) in d_offs.iter().enumerate() {
-                    for (i, &spacing) in factors.iter().enumerate() {
-                        for (j, &width) in widths.iter().enumerate() {
-                            if at_offsets[i][j][k] > best.0 {
-                                let p = LegMove {
-                                    angle_deg: start.angle_deg + dr,
-                                    offset: start.offset + d_off,
-                                    spacing,
-                                    width,
-                                };
-                                best = (at_offsets[i][j][k], p);
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        // Fine, on the fine gradient: the leg's rotation (±1° at 0.25°) and width (0.7–1.35),
-        // each bar with its own offset across the leg (±8 px at 1 px: the leg's offset and
-        // the bars' spacing in one). The bars' scores add, so each bar's best offset is found
-        // alone.
-        let medium = LegMove {
-            width: 1.0,
-            ..best.1
-        }
-        .apply(pivot, normal);
-        let started: Vec<Vec<Station>> = members
-            .iter()
-            .map(|&b| moved(&placed[b], &medium))
-            .collect();
-        let mut best = (f64::NEG_INFINITY, Vec::new());
-        for r in -4..=4 {
-            let turned = |width: f64| Move {
-                pivot,
-                angle: (r as f64 * 0.25).to_radians(),
-                width,
-                ..Move::identity()
-            };
-            // A bar's scores at whole-pixel offsets across the leg, its stations moved once.
-            let scores = |stations: &[Station], width: f64, offsets: &[i32]| {
-                let px: Vec<f64> = offsets.iter().map(|&o| o as f64).collect();
-                fine.offset_scores(stations, &turned(width), 4, normal, &px)
-            };
-            // Each bar's best offset at the searched width first; the other widths only
-            // within 2 px of it.
-            let all: Vec<i32> = (-8..=8).collect();
-            let centre_offsets: Vec<i32> = started
-                .iter()
-                .map(|stations| {
-                    let at = scores(stations, 1.0, &all);
-                    best_offset(-8..=8, |o| at[(o + 8) as usize])
-                })
-                .collect();
-            for width in [0.7, 0.8, 0.9, 1.0, 1.1, 1.22, 1.35] {
-                let mut total = 0.0;
-                let mut moves = Vec::with_capacity(started.len());
-                for (stations, &o0) in started.iter().zip(&centre_offsets) {
-                    let near: Vec<i32> = ((o0 - 2).max(-8)..=(o0 + 2).min(8)).collect();
-                    let mut bar_best = (f64::NEG_INFINITY, Move::identity());
-                    for (&o, score) in near.iter().zip(scores(stations, width, &near)) {
-                        if score > bar_best.0 {
-                            let shift = normal * o as f64;
-                            bar_best = (
-                                score,
-                                Move {
-                                    shift,
-                                    ..turned(width)
-                                },
-                            );
-                        }
-                    }
-                    total += bar_best.0;
-                    moves.push(bar_best.1);
-                }
-                if total > best.0 {
-                    best = (total, moves);
-                }
-            }
-        }
-        for ((&b, stations), m) in members.iter().zip(&started).zip(&best.1) {
-            placed[b] = moved(stations, m);
-        }
-    }
-
-    // 3. Each bar on its own: ±1° at 0.25°, ±3 px at 0.75 px and the width ±15 % at 5 % on
-    //    every 4th station (the offsets at the searched width, the widths within one offset
-    //    step of the best), then 0.1° and 0.25 px around the best on all.
-    for stations in placed.iter_mut() {
-        if stations.is_empty() {
-            continue;
-        }
-        let pivot = stations.iter().map(|s| s.centre).sum::<Vector2<f64>>() / stations.len() as f64;
-        let normal = stations
-            .iter()
-            .map(|s| s.normal)
-            .sum::<Vector2<f64>>()
-            .normalize();
-        let bar = |angle_deg: f64, offset: f64, width: f64| Move {
-            pivot,
-            angle: angle_deg.to_radians(),
-            shift: normal * offset,
-            width,
-            ..Move::identity()
-        };
-        // A bar's scores at offsets (px) across it, its stations moved once for them all.
-        let scores = |angle_deg: f64, width: f64, step: usize, offsets: &[f64]| {
-            fine.offset_scores(stations, &bar(angle_deg, 0.0, width), step, normal, offsets)
-        };
-        let mut best = (f64::NEG_INFINITY, (0.0, 0.0, 1.0));
-        for r in -4..=4 {
-            let angle = r as f64 * 0.25;
-            // The offsets at the searched width first; the other widths within one offset
-            // step of the best.
-            let all: Vec<f64> = (-4..=4).map(|o| o as f64 * 0.75).collect();
-            let at = scores(angle, 1.0, 4, &all);
-            let o0 = best_offset(-4..=4, |o| at[(o + 4) as usize]);
-            let near: Vec<f64> = ((o0 - 1).max(-4)..=(o0 + 1).min(4))
-                .map(|o| o as f64 * 0.75)
-                .collect();
-            let widths: Vec<f64> = (-3..=3).map(|w| 1.0 + w as f64 * 0.05).collect();
-            let by_width: Vec<Vec<f64>> =
-                widths.iter().map(|&w| scores(angle, w, 4, &near)).collect();
-            for (j, &offset) in near.iter().enumerate() {
-                for (&width, at) in widths.iter().zip(&by_width) {
-                    if at[j] > best.0 {
-                        best = (at[j], (angle, offset, width));
-                    }
-                }
-            }
-        }
-        let (r0, o0, w0) = best.1;
-        let mut best = (f64::NEG_INFINITY, Move::identity());
-        let steps: Vec<f64> = (-2..=2).map(|o| o as f64 * 0.25).collect();
-        for r in -2..=2 {
-            let angle = r0 + r as f64 * 0.1;
-            let widths: Vec<f64> = (-1..=1).map(|w| w0 + w as f64 * 0.05).collect();
-            let by_width: Vec<Vec<f64>> = widths
-                .iter()
-                .map(|&w| {
-                    let m = bar(angle, o0, w);
-                    fine.offset_scores(stations, &m, 1, normal, &steps)
-                })
-                .collect();
-            for (j, &step) in steps.iter().enumerate() {
-                for (&width, at) in widths.iter().zip(&by_width) {
-                    if at[j] > best.0 {
-                        best = (at[j], bar(angle, o0 + step, width));
-                    }
-                }
-            }
-        }
-        *stations = moved(stations, &best.1);
-    }
-    placed
-}
-
-/// A move of one leg's two bars: rotation about the leg's centre, offset across the leg,
-/// scaling of the bars' spacing and of their widths.
-#[derive(Clone, Copy, Debug)]
-struct LegMove {
-    angle_deg: f64,
-    offset: f64,
-    spacing: f64,
-    width: f64,
-}
-
-impl LegMove {
-    fn identity() -> LegMove {
-        LegMove {
-            angle_deg: 0.0,
-            offset: 0.0,
-            spacing: 1.0,
-            width: 1.0,
-        }
-    }
-
-    fn apply(&self, pivot: Vector2<f64>, normal: Vector2<f64>) -> Move {
-        Move {
-            pivot,
-            angle: self.angle_deg.to_radians(),
-            shift: normal * self.offset,
-            spacing: self.spacing,
-            spacing_dir: normal,
-            width: self.width,
-        }
     }
 }
 
