@@ -162,9 +162,31 @@ fn photo_bars_svg(photos: &[PhotoRow]) -> String {
     svg
 }
 
-/// The page.
+/// The page: every section in reading order.
 pub fn render(input: &ReportInput) -> String {
     let mut page = String::new();
+    write_header(&mut page, input);
+    write_parameters(&mut page, input);
+    write_camera(&mut page, input);
+    write_residuals(&mut page, input);
+    page.push_str("<h2>Validation (paper, Tables 3 and 4)</h2>");
+    match &input.displacements {
+        Some(table) => {
+            write_displacements(&mut page, table, input.plate_sightings);
+            if let Some(lateral) = &input.lateral {
+                write_lateral(&mut page, lateral);
+            }
+        }
+        None => page.push_str("<p>No plate displacement check: fewer than two photos show the plate board, or i4.toml has no [plate_board].</p>"),
+    }
+    write_straightness(&mut page, &input.straightness);
+    write_stages_and_warnings(&mut page, input);
+    page.push_str("</body></html>\n");
+    page
+}
+
+/// The head, the title with the command line, and the quality gates.
+fn write_header(page: &mut String, input: &ReportInput) {
     let _ = write!(
         page,
         r#"<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>legcal report: {}</title>
@@ -183,8 +205,10 @@ pub fn render(input: &ReportInput) -> String {
         }
         page.push_str("</ul>");
     }
+}
 
-    // Parameters.
+/// The seven parameters (m, errors and deviations in mm) and the nuisance unknowns.
+fn write_parameters(page: &mut String, input: &ReportInput) {
     let with_truth = input.params.iter().all(|r| r.truth.is_some());
     page.push_str("<h2>Parameters</h2><p>Values in m; standard deviations, Cramér–Rao bounds (edge points of 0.1 px) and errors in mm. The bound is given with the nuisance unknowns (edge bias, effective radius, intrinsics) estimated and held; a refined error many times the bound is information left unused.</p><table><tr><th>param</th><th>a priori</th><th>four steps</th><th>refined</th><th>std</th><th>CRB</th><th>CRB, nuisance held</th>");
     if with_truth {
@@ -232,8 +256,10 @@ pub fn render(input: &ReportInput) -> String {
         input.variance_factor.sqrt(),
         input.variance_factor
     );
+}
 
-    // Intrinsics.
+/// The camera's intrinsics and the refinement under each treatment of them.
+fn write_camera(page: &mut String, input: &ReportInput) {
     let _ = write!(
         page,
         "<h2>The camera</h2><table>{}</table><h3>Treatments of the intrinsics in the refinement</h3><p>Chosen: <b>{}</b>. The board calibration gives the focal length to ±{:.2e} (relative).</p><table><tr><th>intrinsics</th><th>focal scale ± std</th>",
@@ -286,8 +312,10 @@ pub fn render(input: &ReportInput) -> String {
             input.focal_prior_std
         );
     }
+}
 
-    // Residuals.
+/// The limb residuals' histogram (px), the photos worst first, down-weighted and excluded ones.
+fn write_residuals(page: &mut String, input: &ReportInput) {
     let _ = write!(
         page,
         "<h2>Limb residuals</h2><p>Signed distance of each measured limb end from the refined model's limb line (px), {} values.</p>{}<h3>Photos, worst first (RMS px; red: a limb down-weighted)</h3>{}",
@@ -325,83 +353,85 @@ pub fn render(input: &ReportInput) -> String {
             escape(&input.excluded.join(", "))
         );
     }
+}
 
-    // Validation.
-    page.push_str("<h2>Validation (paper, Tables 3 and 4)</h2>");
-    match &input.displacements {
-        Some(table) => {
+/// Table 3: the plate displacements between photos (mm), measured against each model's.
+fn write_displacements(page: &mut String, table: &DisplacementTable, plate_sightings: usize) {
+    let _ = write!(
+        page,
+        "<h3>Plate displacements</h3><p>The board on the plate, found in {} photos: the displacement of its origin between consecutive photos as measured, against the direct model's displacement of C<sub>a</sub>. Gap = model − measured (mm). The board measurement's own noise (from its corner residuals) explains an RMS gap of {:.4} mm: no parameters can do better than that.</p><table><tr><th>parameters</th><th>RMS gap</th><th>largest gap</th></tr>",
+        plate_sightings,
+        table.noise_rms_m * 1e3
+    );
+    for (m, name) in table.models.iter().enumerate() {
+        let _ = write!(
+            page,
+            "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td></tr>",
+            escape(name),
+            table.rms_m[m] * 1e3,
+            table.worst_m[m] * 1e3
+        );
+    }
+    page.push_str("</table>");
+    for model in ["a priori", "four steps", "refined"] {
+        if let Some((rms, worst)) = table.between(model, "truth") {
             let _ = write!(
                 page,
-                "<h3>Plate displacements</h3><p>The board on the plate, found in {} photos: the displacement of its origin between consecutive photos as measured, against the direct model's displacement of C<sub>a</sub>. Gap = model − measured (mm). The board measurement's own noise (from its corner residuals) explains an RMS gap of {:.4} mm: no parameters can do better than that.</p><table><tr><th>parameters</th><th>RMS gap</th><th>largest gap</th></tr>",
-                input.plate_sightings,
-                table.noise_rms_m * 1e3
+                "<p>{model}: displacements differ from the true parameters' by {:.4} mm RMS (largest {:.4} mm), the board's noise left out.</p>",
+                rms * 1e3,
+                worst * 1e3
             );
-            for (m, name) in table.models.iter().enumerate() {
-                let _ = write!(
-                    page,
-                    "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td></tr>",
-                    escape(name),
-                    table.rms_m[m] * 1e3,
-                    table.worst_m[m] * 1e3
-                );
-            }
-            page.push_str("</table>");
-            for model in ["a priori", "four steps", "refined"] {
-                if let Some((rms, worst)) = table.between(model, "truth") {
-                    let _ = write!(
-                        page,
-                        "<p>{model}: displacements differ from the true parameters' by {:.4} mm RMS (largest {:.4} mm), the board's noise left out.</p>",
-                        rms * 1e3,
-                        worst * 1e3
-                    );
-                }
-            }
-            page.push_str("<details><summary>every displacement</summary><table><tr><th>from</th><th>to</th><th>measured mm</th><th>± mm</th>");
-            for name in &table.models {
-                let _ = write!(page, "<th>{} gap</th>", escape(name));
-            }
-            page.push_str("</tr>");
-            for row in &table.rows {
-                let _ = write!(
-                    page,
-                    "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{:.4}</td>",
-                    escape(&row.from),
-                    escape(&row.to),
-                    row.measured_m * 1e3,
-                    row.measured_std_m * 1e3
-                );
-                for g in &row.gaps_m {
-                    let _ = write!(page, "<td>{:.4}</td>", g * 1e3);
-                }
-                page.push_str("</tr>");
-            }
-            page.push_str("</table></details>");
-            if let Some(lateral) = &input.lateral {
-                let _ = write!(
-                    page,
-                    "<h3>Plate displacements across the line of sight</h3><p>The board's depth is its weakest coordinate; across the line of sight it is measured far better. Each model's displacement, turned into the camera frame with its own camera pose, against the measured one; the gap is the part of the difference perpendicular to the viewing ray ({} displacements; the board's own noise explains {:.4} mm RMS).</p><table><tr><th>parameters</th><th>RMS gap mm</th><th>largest mm</th></tr>",
-                    lateral.displacements,
-                    lateral.noise_rms_m * 1e3
-                );
-                for (m, name) in lateral.models.iter().enumerate() {
-                    let _ = write!(
-                        page,
-                        "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td></tr>",
-                        escape(name),
-                        lateral.rms_m[m] * 1e3,
-                        lateral.worst_m[m] * 1e3
-                    );
-                }
-                page.push_str("</table>");
-            }
         }
-        None => page.push_str("<p>No plate displacement check: fewer than two photos show the plate board, or i4.toml has no [plate_board].</p>"),
     }
-    if input.straightness.is_empty() {
+    page.push_str("<details><summary>every displacement</summary><table><tr><th>from</th><th>to</th><th>measured mm</th><th>± mm</th>");
+    for name in &table.models {
+        let _ = write!(page, "<th>{} gap</th>", escape(name));
+    }
+    page.push_str("</tr>");
+    for row in &table.rows {
+        let _ = write!(
+            page,
+            "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{:.4}</td>",
+            escape(&row.from),
+            escape(&row.to),
+            row.measured_m * 1e3,
+            row.measured_std_m * 1e3
+        );
+        for g in &row.gaps_m {
+            let _ = write!(page, "<td>{:.4}</td>", g * 1e3);
+        }
+        page.push_str("</tr>");
+    }
+    page.push_str("</table></details>");
+}
+
+/// The plate displacements' part across the line of sight (mm), where the board measures well.
+fn write_lateral(page: &mut String, lateral: &LateralTable) {
+    let _ = write!(
+        page,
+        "<h3>Plate displacements across the line of sight</h3><p>The board's depth is its weakest coordinate; across the line of sight it is measured far better. Each model's displacement, turned into the camera frame with its own camera pose, against the measured one; the gap is the part of the difference perpendicular to the viewing ray ({} displacements; the board's own noise explains {:.4} mm RMS).</p><table><tr><th>parameters</th><th>RMS gap mm</th><th>largest mm</th></tr>",
+        lateral.displacements,
+        lateral.noise_rms_m * 1e3
+    );
+    for (m, name) in lateral.models.iter().enumerate() {
+        let _ = write!(
+            page,
+            "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td></tr>",
+            escape(name),
+            lateral.rms_m[m] * 1e3,
+            lateral.worst_m[m] * 1e3
+        );
+    }
+    page.push_str("</table>");
+}
+
+/// Table 4: the straightness of `straightness.csv`'s line through each model (µm).
+fn write_straightness(page: &mut String, straightness: &[Option<Straightness>]) {
+    if straightness.is_empty() {
         page.push_str("<p>No straightness check: the dataset has no straightness.csv.</p>");
     } else {
         page.push_str("<h3>Straightness of straightness.csv through the direct model</h3><table><tr><th>parameters</th><th>points</th><th>length mm</th><th>RMS deviation µm</th><th>largest µm</th></tr>");
-        for s in input.straightness.iter().flatten() {
+        for s in straightness.iter().flatten() {
             let _ = write!(
                 page,
                 "<tr><td>{}</td><td>{}</td><td>{:.1}</td><td>{:.3}</td><td>{:.3}</td></tr>",
@@ -414,8 +444,10 @@ pub fn render(input: &ReportInput) -> String {
         }
         page.push_str("</table>");
     }
+}
 
-    // Timings and warnings.
+/// The stages' timings (s) and the warnings.
+fn write_stages_and_warnings(page: &mut String, input: &ReportInput) {
     page.push_str("<h2>Stages</h2><table><tr><th>stage</th><th>s</th></tr>");
     for (name, s) in &input.stages {
         let _ = write!(page, "<tr><td>{}</td><td>{s:.1}</td></tr>", escape(name));
@@ -428,6 +460,4 @@ pub fn render(input: &ReportInput) -> String {
         }
         page.push_str("</ul>");
     }
-    page.push_str("</body></html>\n");
-    page
 }
