@@ -31,7 +31,7 @@
 
 use std::collections::BTreeMap;
 
-use legcal_dataset::Photo;
+use legcal_dataset::{LimbObservation, Photo};
 use legcal_lsq::{numeric_jacobian, solve, Options as SolverOptions, Report};
 use legcal_model::{bar_axis, direct, limb_plane_normals, LegGeometry, Params, Side};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix2, Translation3, UnitQuaternion};
@@ -446,11 +446,7 @@ fn whitening_of(covariance: &Matrix2<f64>) -> Option<Matrix2<f64>> {
 
 /// Refines the four steps' estimate from the photos' limb lines.
 pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refined, RefineError> {
-    let mut full0 = [0.0; FULL];
-    full0[..7].copy_from_slice(&start.params.to_array());
-    full0[TRANSLATION..TRANSLATION + 3]
-        .copy_from_slice(start.cam_from_base.translation.vector.as_slice());
-    let f = options.focal_px;
+    let full0 = start_vector(start);
     let modes_of_prior = match &options.intrinsics {
         Intrinsics::Prior { camera, covariance } => Some(principal_modes(camera, covariance)?),
         Intrinsics::Fixed | Intrinsics::Free => None,
@@ -462,100 +458,263 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         options,
         modes: modes_of_prior.as_ref().map_or(0, |m| m.ncols()),
     };
-    // Measurements, associated with the predicted normal nearest to each at the start.
-    let mut photos_left_out = Vec::new();
-    let mut last_reason = String::new();
-    for (p, photo) in photos.iter().enumerate() {
-        if photo.bars.iter().all(|b| b.limbs.is_none()) {
-            continue;
-        }
-        let Some(predicted) = problem.predict(&full0, photo) else {
-            last_reason = match direct(&start.params, &photo.q) {
-                Err(e) => e.to_string(),
-                Ok(_) => "a bar passes through the optical centre".to_string(),
-            };
-            photos_left_out.push(photo.image.clone());
-            continue;
-        };
-        let mut indices = Vec::new();
-        for bar in &photo.bars {
-            let (Some(limbs), Some(normals)) = (&bar.limbs, predicted.get(&(bar.leg, bar.side)))
-            else {
-                continue;
-            };
-            for (k, limb) in limbs.iter().enumerate() {
-                let predicted_index = if limb.normal.dot(&normals[0].normalize())
-                    >= limb.normal.dot(&normals[1].normalize())
-                {
-                    0
-                } else {
-                    1
-                };
-                let ends = limb.ends.map(|e| Vector3::new(e.x, e.y, 1.0));
-                let end_modes = match (&options.intrinsics, &modes_of_prior) {
-                    (Intrinsics::Prior { camera, .. }, Some(modes)) => {
-                        let shifts = |e: &Vector2<f64>| end_point_modes(camera, modes, e);
-                        match (shifts(&limb.ends[0]), shifts(&limb.ends[1])) {
-                            (Some(a), Some(b)) => [a, b],
-                            _ => continue,
-                        }
-                    }
-                    _ => [Vec::new(), Vec::new()],
-                };
-                let scale2 = limb.normal.x.powi(2) + limb.normal.y.powi(2);
-                let covariance = Matrix2::from_fn(|a, b| {
-                    f * f * (ends[a].transpose() * limb.cov * ends[b])[(0, 0)] / scale2
-                });
-                let n = limb.n_points.max(2) as f64;
-                let sigma2 = options.crb_sigma_px.powi(2);
-                let crb_covariance = Matrix2::new(4.0, -2.0, -2.0, 4.0) * (sigma2 / n);
-                let (Some(whitening), Some(crb_whitening)) =
-                    (whitening_of(&covariance), whitening_of(&crb_covariance))
-                else {
-                    continue;
-                };
-                indices.push(problem.measurements.len());
-                problem.measurements.push(Measurement {
-                    photo: p,
-                    leg: bar.leg,
-                    side: bar.side,
-                    limb: k,
-                    predicted_index,
-                    ends,
-                    end_modes,
-                    whitening,
-                    crb_whitening,
-                });
-            }
-        }
-        if !indices.is_empty() {
-            problem.photos.push((photo, indices));
-        }
-    }
+    let left_out = add_measurements(
+        &mut problem,
+        photos,
+        &full0,
+        &start.params,
+        modes_of_prior.as_ref(),
+    );
     if problem.measurements.is_empty() {
-        if !photos_left_out.is_empty() {
+        if !left_out.images.is_empty() {
             return Err(RefineError::NoPose {
-                reason: last_reason,
+                reason: left_out.last_reason,
             });
         }
         return Err(RefineError::NoLimbLines);
     }
-    let active = active_unknowns(options, problem.modes);
-    if problem.measurements.len() * 2 < 2 * active.len() {
+    let layout = Layout::new(full0, active_unknowns(options, problem.modes));
+    if problem.measurements.len() * 2 < 2 * layout.active.len() {
         return Err(RefineError::TooFewLimbs {
             limbs: problem.measurements.len(),
-            unknowns: active.len(),
+            unknowns: layout.active.len(),
         });
     }
-    let expand = |x: &DVector<f64>| -> [f64; FULL] {
-        let mut full = full0;
-        for (k, &i) in active.iter().enumerate() {
+    let solved = solve_reweighted(&problem, &layout)?;
+    let full = layout.unpack(&solved.x);
+    let uncertainty = uncertainty(&problem, &layout, &solved)?;
+
+    let unknowns = unknowns_of(&layout, &full, &uncertainty);
+    let seven = |values: &dyn Fn(usize) -> f64| Params::from_array(std::array::from_fn(values));
+    let std = seven(&|i| unknowns[i].std);
+    let crb = seven(&|i| unknowns[i].crb);
+    let crb_nuisance_held = seven(&|i| unknowns[i].crb_nuisance_held.unwrap_or(f64::NAN));
+    let limbs = limb_residuals(&problem, photos, &full, &solved.weights);
+    let per_photo = photo_residuals(&problem, &limbs);
+    let intrinsics = intrinsics_estimate(
+        &problem,
+        modes_of_prior.as_ref(),
+        &layout,
+        &full,
+        &uncertainty.covariance,
+    );
+    Ok(Refined {
+        params: Problem::params(&full),
+        cam_from_base: problem.cam_from_base(&full),
+        radius_m: options.legs.bar_radius + full[RADIUS],
+        edge_bias_px: full[BIAS],
+        focal_scale: intrinsics.focal_scale,
+        focal_scale_std: intrinsics.focal_scale_std,
+        principal_shift_px: intrinsics.principal_shift_px,
+        intrinsics_change: intrinsics.change,
+        unknowns,
+        std,
+        crb,
+        crb_nuisance_held,
+        variance_factor: uncertainty.variance_factor,
+        limbs,
+        photos: per_photo,
+        photos_left_out: left_out.images,
+        report: solved.report,
+        covariance: uncertainty.covariance,
+    })
+}
+
+/// The full vector at the start: the four steps' parameters and camera translation; the
+/// rotation vector (applied on the left of the starting rotation) and every nuisance unknown 0.
+fn start_vector(start: &Start) -> [f64; FULL] {
+    let mut full0 = [0.0; FULL];
+    full0[..7].copy_from_slice(&start.params.to_array());
+    full0[TRANSLATION..TRANSLATION + 3]
+        .copy_from_slice(start.cam_from_base.translation.vector.as_slice());
+    full0
+}
+
+/// The estimated unknowns within the full vector ([`UNKNOWN_NAMES`] order): the solver's `x`
+/// holds the `active` entries in their order, the others keep their starting values.
+struct Layout {
+    /// The full vector at the start.
+    full0: [f64; FULL],
+    /// Indices in the full vector of the entries of `x`.
+    active: Vec<usize>,
+    /// The numerical Jacobian's step for each entry of `x` (from [`STEPS`]).
+    steps: Vec<f64>,
+}
+
+impl Layout {
+    fn new(full0: [f64; FULL], active: Vec<usize>) -> Layout {
+        let steps = active.iter().map(|&i| STEPS[i]).collect();
+        Layout {
+            full0,
+            active,
+            steps,
+        }
+    }
+
+    /// `x` at the start.
+    fn pack_start(&self) -> DVector<f64> {
+        DVector::from_iterator(
+            self.active.len(),
+            self.active.iter().map(|&i| self.full0[i]),
+        )
+    }
+
+    /// The full vector for `x`.
+    fn unpack(&self, x: &DVector<f64>) -> [f64; FULL] {
+        let mut full = self.full0;
+        for (k, &i) in self.active.iter().enumerate() {
             full[i] = x[k];
         }
         full
+    }
+
+    /// Where full-vector entry `i` sits in `x`, if estimated.
+    fn position(&self, i: usize) -> Option<usize> {
+        self.active.iter().position(|&a| a == i)
+    }
+}
+
+/// Photos the starting parameters cannot place, and why the last of them could not be placed.
+struct LeftOut {
+    images: Vec<String>,
+    last_reason: String,
+}
+
+/// Fills `problem` with the photos' limb lines, each associated with the predicted normal
+/// nearest to it at the start (`full0`).
+fn add_measurements<'a>(
+    problem: &mut Problem<'a>,
+    photos: &'a [Photo],
+    full0: &[f64],
+    start_params: &Params,
+    modes_of_prior: Option<&DMatrix<f64>>,
+) -> LeftOut {
+    let mut left_out = LeftOut {
+        images: Vec::new(),
+        last_reason: String::new(),
     };
-    let steps: Vec<f64> = active.iter().map(|&i| STEPS[i]).collect();
-    let mut x = DVector::from_iterator(active.len(), active.iter().map(|&i| full0[i]));
+    for (p, photo) in photos.iter().enumerate() {
+        if photo.bars.iter().all(|b| b.limbs.is_none()) {
+            continue;
+        }
+        let Some(predicted) = problem.predict(full0, photo) else {
+            left_out.last_reason = match direct(start_params, &photo.q) {
+                Err(e) => e.to_string(),
+                Ok(_) => "a bar passes through the optical centre".to_string(),
+            };
+            left_out.images.push(photo.image.clone());
+            continue;
+        };
+        let measurements =
+            photo_measurements(problem.options, modes_of_prior, p, photo, &predicted);
+        let first = problem.measurements.len();
+        let indices: Vec<usize> = (first..first + measurements.len()).collect();
+        problem.measurements.extend(measurements);
+        if !indices.is_empty() {
+            problem.photos.push((photo, indices));
+        }
+    }
+    left_out
+}
+
+/// The measurements of photo `p`'s limb lines; a limb whose end points the intrinsics' modes
+/// cannot move, or whose covariance is not positive definite, is left out.
+fn photo_measurements(
+    options: &Options,
+    modes_of_prior: Option<&DMatrix<f64>>,
+    p: usize,
+    photo: &Photo,
+    predicted: &PredictedLimbs,
+) -> Vec<Measurement> {
+    let mut out = Vec::new();
+    for bar in &photo.bars {
+        let (Some(limbs), Some(normals)) = (&bar.limbs, predicted.get(&(bar.leg, bar.side))) else {
+            continue;
+        };
+        for (k, limb) in limbs.iter().enumerate() {
+            let predicted_index = if limb.normal.dot(&normals[0].normalize())
+                >= limb.normal.dot(&normals[1].normalize())
+            {
+                0
+            } else {
+                1
+            };
+            let ends = limb.ends.map(|e| Vector3::new(e.x, e.y, 1.0));
+            let Some(end_modes) = end_modes_of(options, modes_of_prior, limb) else {
+                continue;
+            };
+            let Some((whitening, crb_whitening)) = whitenings(options, limb, &ends) else {
+                continue;
+            };
+            out.push(Measurement {
+                photo: p,
+                leg: bar.leg,
+                side: bar.side,
+                limb: k,
+                predicted_index,
+                ends,
+                end_modes,
+                whitening,
+                crb_whitening,
+            });
+        }
+    }
+    out
+}
+
+/// How the limb's two end points move per unit of each principal mode of the intrinsics' prior
+/// (empty without a prior); `None` where an end point cannot be projected or undistorted.
+fn end_modes_of(
+    options: &Options,
+    modes_of_prior: Option<&DMatrix<f64>>,
+    limb: &LimbObservation,
+) -> Option<[Vec<Vector2<f64>>; 2]> {
+    match (&options.intrinsics, modes_of_prior) {
+        (Intrinsics::Prior { camera, .. }, Some(modes)) => {
+            let shifts = |e: &Vector2<f64>| end_point_modes(camera, modes, e);
+            match (shifts(&limb.ends[0]), shifts(&limb.ends[1])) {
+                (Some(a), Some(b)) => Some([a, b]),
+                _ => None,
+            }
+        }
+        _ => Some([Vec::new(), Vec::new()]),
+    }
+}
+
+/// The whitening of the limb's two end distances (px) from its line covariance, and the same
+/// for the Cramér–Rao bound's edge points of `crb_sigma_px`; `None` unless both are positive
+/// definite.
+fn whitenings(
+    options: &Options,
+    limb: &LimbObservation,
+    ends: &[Vector3<f64>; 2],
+) -> Option<(Matrix2<f64>, Matrix2<f64>)> {
+    let f = options.focal_px;
+    let scale2 = limb.normal.x.powi(2) + limb.normal.y.powi(2);
+    let covariance = Matrix2::from_fn(|a, b| {
+        f * f * (ends[a].transpose() * limb.cov * ends[b])[(0, 0)] / scale2
+    });
+    let n = limb.n_points.max(2) as f64;
+    let sigma2 = options.crb_sigma_px.powi(2);
+    let crb_covariance = Matrix2::new(4.0, -2.0, -2.0, 4.0) * (sigma2 / n);
+    match (whitening_of(&covariance), whitening_of(&crb_covariance)) {
+        (Some(whitening), Some(crb_whitening)) => Some((whitening, crb_whitening)),
+        _ => None,
+    }
+}
+
+/// The last solve: the estimate (`x` of the [`Layout`]), the final Huber weights per
+/// measurement, and the solver's report.
+struct Solved {
+    x: DVector<f64>,
+    weights: Vec<f64>,
+    report: Report,
+}
+
+/// Levenberg–Marquardt, then up to five reweighted passes (Huber, limbs beyond
+/// [`REJECT_SIGMAS`] left out) until no weight changes by 0.01.
+fn solve_reweighted(problem: &Problem, layout: &Layout) -> Result<Solved, RefineError> {
+    let mut x = layout.pack_start();
     let mut weights = vec![1.0; problem.measurements.len()];
     let solver_options = SolverOptions {
         max_iterations: 100,
@@ -564,14 +723,15 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         ..SolverOptions::default()
     };
     let mut report = None;
-    let passes = if options.huber_k.is_some() { 6 } else { 1 };
+    let huber_k = problem.options.huber_k;
+    let passes = if huber_k.is_some() { 6 } else { 1 };
     for _ in 0..passes {
         let model = |x: &DVector<f64>| {
-            let r = problem.residuals(&expand(x), &weights, false)?;
+            let r = problem.residuals(&layout.unpack(x), &weights, false)?;
             let j = numeric_jacobian(
-                |y| problem.residuals(&expand(y), &weights, false),
+                |y| problem.residuals(&layout.unpack(y), &weights, false),
                 x,
-                &steps,
+                &layout.steps,
             )?;
             Some((r, j))
         };
@@ -583,21 +743,9 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         }
         x = solution.x;
         report = Some(solution.report);
-        let Some(k) = options.huber_k else { break };
-        let norms = normalized_norms(&problem, &expand(&x));
-        let scale = robust_scale(&norms);
-        let next: Vec<f64> = norms
-            .iter()
-            .map(|&rho| {
-                if rho <= k * scale {
-                    1.0
-                } else if rho <= REJECT_SIGMAS * scale {
-                    k * scale / rho
-                } else {
-                    0.0
-                }
-            })
-            .collect();
+        let Some(k) = huber_k else { break };
+        let norms = normalized_norms(problem, &layout.unpack(&x));
+        let next = huber_weights(&norms, k, robust_scale(&norms));
         let change = next
             .iter()
             .zip(&weights)
@@ -613,14 +761,58 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
             termination: "no pass ran".to_string(),
         });
     };
-    let full = expand(&x);
+    Ok(Solved { x, weights, report })
+}
 
-    // Information matrices: the limbs (scaled by the variance factor) and the priors.
+/// Huber weights of the limbs' whitened residual norms `rho` for threshold `k` robust
+/// standard deviations of `scale`: 1 within `k`, `k·scale/rho` up to [`REJECT_SIGMAS`], 0 beyond.
+fn huber_weights(norms: &[f64], k: f64, scale: f64) -> Vec<f64> {
+    norms
+        .iter()
+        .map(|&rho| {
+            if rho <= k * scale {
+                1.0
+            } else if rho <= REJECT_SIGMAS * scale {
+                k * scale / rho
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// Covariances over the estimated unknowns (the order of [`Layout::active`]).
+struct Uncertainty {
+    /// The estimate's, limb part scaled by the variance factor when it exceeds 1.
+    covariance: DMatrix<f64>,
+    /// The Cramér–Rao bound's, every nuisance unknown estimated.
+    crb_covariance: DMatrix<f64>,
+    /// Positions in `x` of the kinematics and pose unknowns.
+    core: Vec<usize>,
+    /// The Cramér–Rao bound's over `core` only (nuisance unknowns held).
+    crb_core: DMatrix<f64>,
+    /// χ² of the weighted limb residuals over their degrees of freedom.
+    variance_factor: f64,
+}
+
+/// The information matrices at the estimate, the limbs (scaled by the variance factor) and the
+/// priors, inverted.
+fn uncertainty(
+    problem: &Problem,
+    layout: &Layout,
+    solved: &Solved,
+) -> Result<Uncertainty, RefineError> {
+    let (x, weights) = (&solved.x, &solved.weights);
+    let full = layout.unpack(x);
     let limb_rows = 2 * problem.measurements.len();
     let ones = vec![1.0; weights.len()];
     let jacobian = |crb: bool| {
-        let w = if crb { &ones } else { &weights };
-        numeric_jacobian(|y| problem.residuals(&expand(y), w, crb), &x, &steps)
+        let w = if crb { &ones } else { weights };
+        numeric_jacobian(
+            |y| problem.residuals(&layout.unpack(y), w, crb),
+            x,
+            &layout.steps,
+        )
     };
     let (Some(j), Some(j_crb)) = (jacobian(false), jacobian(true)) else {
         return Err(RefineError::NotConverged {
@@ -628,86 +820,111 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         });
     };
     let residuals = problem
-        .residuals(&full, &weights, false)
+        .residuals(&full, weights, false)
         .unwrap_or_else(|| DVector::zeros(0));
     let chi2: f64 = residuals
         .rows(0, limb_rows.min(residuals.len()))
         .norm_squared();
     let kept = weights.iter().filter(|w| **w > 0.0).count();
-    let dof = (2.0 * kept as f64 - active.len() as f64).max(1.0);
+    let dof = (2.0 * kept as f64 - layout.active.len() as f64).max(1.0);
     let variance_factor = chi2 / dof;
-    let information = |j: &DMatrix<f64>, factor: f64| {
-        let limbs = j.rows(0, limb_rows);
-        let priors = j.rows(limb_rows, j.nrows() - limb_rows);
-        limbs.transpose() * limbs / factor + priors.transpose() * priors
-    };
-    let invert = |info: &DMatrix<f64>| -> Result<DMatrix<f64>, RefineError> {
-        // Scale to unit diagonal before inverting: the unknowns span many orders of magnitude.
-        let d = DVector::from_iterator(
-            info.nrows(),
-            info.diagonal().iter().map(|v| 1.0 / v.max(1e-300).sqrt()),
-        );
-        let scaled = DMatrix::from_fn(info.nrows(), info.ncols(), |a, b| {
-            info[(a, b)] * d[a] * d[b]
-        });
-        let svd = scaled.clone().svd(true, true);
-        if svd.singular_values.min() < 1e-13 * svd.singular_values.max() {
-            let k = svd.singular_values.imin();
-            let worst = svd.v_t.as_ref().map_or(0, |v| {
-                (0..info.nrows())
-                    .max_by(|&a, &b| v[(k, a)].abs().total_cmp(&v[(k, b)].abs()))
-                    .unwrap_or(0)
-            });
-            return Err(RefineError::Singular {
-                which: UNKNOWN_NAMES[active[worst]].to_string(),
-            });
-        }
-        let inverse = scaled.try_inverse().ok_or_else(|| RefineError::Singular {
-            which: "the unknowns".to_string(),
-        })?;
-        Ok(DMatrix::from_fn(info.nrows(), info.ncols(), |a, b| {
-            inverse[(a, b)] * d[a] * d[b]
-        }))
-    };
     // Never tighter than the limb covariances themselves say (a factor below 1 is luck, or
     // covariances that overstate the noise).
-    let covariance = invert(&information(&j, variance_factor.max(1.0)))?;
-    let crb_covariance = invert(&information(&j_crb, 1.0))?;
-    // The bound with the nuisance unknowns held: the kinematics and pose columns only.
-    let core: Vec<usize> = (0..active.len()).filter(|&k| active[k] < RADIUS).collect();
-    let crb_core = invert(
-        &information(&j_crb, 1.0)
-            .select_rows(&core)
-            .select_columns(&core),
+    let covariance = invert_information(
+        &information(&j, limb_rows, variance_factor.max(1.0)),
+        &layout.active,
     )?;
+    let crb_information = information(&j_crb, limb_rows, 1.0);
+    let crb_covariance = invert_information(&crb_information, &layout.active)?;
+    // The bound with the nuisance unknowns held: the kinematics and pose columns only.
+    let core: Vec<usize> = (0..layout.active.len())
+        .filter(|&k| layout.active[k] < RADIUS)
+        .collect();
+    let crb_core = invert_information(
+        &crb_information.select_rows(&core).select_columns(&core),
+        &layout.active,
+    )?;
+    Ok(Uncertainty {
+        covariance,
+        crb_covariance,
+        core,
+        crb_core,
+        variance_factor,
+    })
+}
 
-    let unknowns: Vec<Unknown> = active
+/// `JᵀJ` of the limb rows (the first `limb_rows`) divided by `factor`, plus the priors'.
+fn information(j: &DMatrix<f64>, limb_rows: usize, factor: f64) -> DMatrix<f64> {
+    let limbs = j.rows(0, limb_rows);
+    let priors = j.rows(limb_rows, j.nrows() - limb_rows);
+    limbs.transpose() * limbs / factor + priors.transpose() * priors
+}
+
+/// The inverse of an information matrix over the unknowns `active` (full-vector indices, to
+/// name the one a singular matrix cannot determine).
+fn invert_information(info: &DMatrix<f64>, active: &[usize]) -> Result<DMatrix<f64>, RefineError> {
+    // Scale to unit diagonal before inverting: the unknowns span many orders of magnitude.
+    let d = DVector::from_iterator(
+        info.nrows(),
+        info.diagonal().iter().map(|v| 1.0 / v.max(1e-300).sqrt()),
+    );
+    let scaled = DMatrix::from_fn(info.nrows(), info.ncols(), |a, b| {
+        info[(a, b)] * d[a] * d[b]
+    });
+    let svd = scaled.clone().svd(true, true);
+    if svd.singular_values.min() < 1e-13 * svd.singular_values.max() {
+        let k = svd.singular_values.imin();
+        let worst = svd.v_t.as_ref().map_or(0, |v| {
+            (0..info.nrows())
+                .max_by(|&a, &b| v[(k, a)].abs().total_cmp(&v[(k, b)].abs()))
+                .unwrap_or(0)
+        });
+        return Err(RefineError::Singular {
+            which: UNKNOWN_NAMES[active[worst]].to_string(),
+        });
+    }
+    let inverse = scaled.try_inverse().ok_or_else(|| RefineError::Singular {
+        which: "the unknowns".to_string(),
+    })?;
+    Ok(DMatrix::from_fn(info.nrows(), info.ncols(), |a, b| {
+        inverse[(a, b)] * d[a] * d[b]
+    }))
+}
+
+/// Every estimated unknown with its value, std and bounds.
+fn unknowns_of(layout: &Layout, full: &[f64], uncertainty: &Uncertainty) -> Vec<Unknown> {
+    layout
+        .active
         .iter()
         .enumerate()
         .map(|(k, &i)| Unknown {
             name: UNKNOWN_NAMES[i],
             value: full[i],
-            std: covariance[(k, k)].sqrt(),
-            crb: crb_covariance[(k, k)].sqrt(),
-            crb_nuisance_held: core
+            std: uncertainty.covariance[(k, k)].sqrt(),
+            crb: uncertainty.crb_covariance[(k, k)].sqrt(),
+            crb_nuisance_held: uncertainty
+                .core
                 .iter()
                 .position(|&c| c == k)
-                .map(|c| crb_core[(c, c)].sqrt()),
+                .map(|c| uncertainty.crb_core[(c, c)].sqrt()),
         })
-        .collect();
-    let seven = |values: &dyn Fn(usize) -> f64| Params::from_array(std::array::from_fn(values));
-    let std = seven(&|i| unknowns[i].std);
-    let crb = seven(&|i| unknowns[i].crb);
-    let crb_nuisance_held = seven(&|i| unknowns[i].crb_nuisance_held.unwrap_or(f64::NAN));
+        .collect()
+}
 
-    // Residuals per limb and per photo.
-    let distances = problem.distances(&full).unwrap_or_default();
-    let norms = normalized_norms(&problem, &full);
-    let limbs: Vec<LimbResidual> = problem
+/// Each measured limb's residual at the estimate (the order of `problem.measurements`).
+fn limb_residuals(
+    problem: &Problem,
+    photos: &[Photo],
+    full: &[f64],
+    weights: &[f64],
+) -> Vec<LimbResidual> {
+    let distances = problem.distances(full).unwrap_or_default();
+    let norms = normalized_norms(problem, full);
+    problem
         .measurements
         .iter()
         .zip(&distances)
-        .zip(norms.iter().zip(&weights))
+        .zip(norms.iter().zip(weights))
         .map(|((m, d), (rho, w))| LimbResidual {
             image: photos[m.photo].image.clone(),
             leg: m.leg + 1,
@@ -717,7 +934,11 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
             normalized: *rho,
             weight: *w,
         })
-        .collect();
+        .collect()
+}
+
+/// Each photo's residuals, worst RMS first.
+fn photo_residuals(problem: &Problem, limbs: &[LimbResidual]) -> Vec<PhotoResidual> {
     let mut per_photo: Vec<PhotoResidual> = problem
         .photos
         .iter()
@@ -733,65 +954,73 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         })
         .collect();
     per_photo.sort_by(|a, b| b.rms_px.total_cmp(&a.rms_px));
-    // The focal scale and principal point shift, with the focal scale's std.
-    let position = |i: usize| active.iter().position(|&a| a == i);
-    let mut intrinsics_change = Vec::new();
-    let (focal_scale, focal_scale_std, principal_shift_px) =
-        match (&options.intrinsics, &modes_of_prior) {
-            (Intrinsics::Prior { camera, .. }, Some(modes)) => {
-                let z = DVector::from_column_slice(&full[MODES..MODES + problem.modes]);
-                let change = modes * &z;
-                let a = (modes.row(0) / camera.fx + modes.row(1) / camera.fy) * 0.5;
-                let block: Vec<usize> = (0..problem.modes)
-                    .filter_map(|m| position(MODES + m))
-                    .collect();
-                let cov_z = covariance.select_rows(&block).select_columns(&block);
-                let variance = (&a * &cov_z * a.transpose())[(0, 0)];
-                let cov_theta = modes * &cov_z * modes.transpose();
-                intrinsics_change = INTRINSIC_NAMES
-                    .iter()
-                    .zip(0..change.len())
-                    .map(|(name, i)| Unknown {
-                        name,
-                        value: change[i],
-                        std: cov_theta[(i, i)].max(0.0).sqrt(),
-                        crb: f64::NAN,
-                        crb_nuisance_held: None,
-                    })
-                    .collect();
-                (
-                    (change[0] / camera.fx + change[1] / camera.fy) / 2.0,
-                    Some(variance.max(0.0).sqrt()),
-                    [change[2], change[3]],
-                )
+    per_photo
+}
+
+/// The intrinsics as refined (all 0 when held).
+struct IntrinsicsEstimate {
+    /// `κ` of `f_true = f·(1 + κ)` (with a prior: the mean of `fx`'s and `fy`'s relative
+    /// changes).
+    focal_scale: f64,
+    /// Its standard deviation, when estimated.
+    focal_scale_std: Option<f64>,
+    /// Principal point shift (px).
+    principal_shift_px: [f64; 2],
+    /// With a prior: each intrinsic's change with its std.
+    change: Vec<Unknown>,
+}
+
+/// The focal scale and principal point shift, with the focal scale's std; with a prior, the
+/// change of every intrinsic (`modes · z`) and its std.
+fn intrinsics_estimate(
+    problem: &Problem,
+    modes_of_prior: Option<&DMatrix<f64>>,
+    layout: &Layout,
+    full: &[f64],
+    covariance: &DMatrix<f64>,
+) -> IntrinsicsEstimate {
+    match (&problem.options.intrinsics, modes_of_prior) {
+        (Intrinsics::Prior { camera, .. }, Some(modes)) => {
+            let z = DVector::from_column_slice(&full[MODES..MODES + problem.modes]);
+            let change = modes * &z;
+            let a = (modes.row(0) / camera.fx + modes.row(1) / camera.fy) * 0.5;
+            let block: Vec<usize> = (0..problem.modes)
+                .filter_map(|m| layout.position(MODES + m))
+                .collect();
+            let cov_z = covariance.select_rows(&block).select_columns(&block);
+            let variance = (&a * &cov_z * a.transpose())[(0, 0)];
+            let cov_theta = modes * &cov_z * modes.transpose();
+            let intrinsics_change = INTRINSIC_NAMES
+                .iter()
+                .zip(0..change.len())
+                .map(|(name, i)| Unknown {
+                    name,
+                    value: change[i],
+                    std: cov_theta[(i, i)].max(0.0).sqrt(),
+                    crb: f64::NAN,
+                    crb_nuisance_held: None,
+                })
+                .collect();
+            IntrinsicsEstimate {
+                focal_scale: (change[0] / camera.fx + change[1] / camera.fy) / 2.0,
+                focal_scale_std: Some(variance.max(0.0).sqrt()),
+                principal_shift_px: [change[2], change[3]],
+                change: intrinsics_change,
             }
-            (Intrinsics::Free, _) => (
-                full[SCALE],
-                position(SCALE).map(|k| covariance[(k, k)].sqrt()),
-                [full[CX], full[CY]],
-            ),
-            _ => (0.0, None, [0.0, 0.0]),
-        };
-    Ok(Refined {
-        params: Problem::params(&full),
-        cam_from_base: problem.cam_from_base(&full),
-        radius_m: options.legs.bar_radius + full[RADIUS],
-        edge_bias_px: full[BIAS],
-        focal_scale,
-        focal_scale_std,
-        principal_shift_px,
-        intrinsics_change,
-        unknowns,
-        std,
-        crb,
-        crb_nuisance_held,
-        variance_factor,
-        limbs,
-        photos: per_photo,
-        photos_left_out,
-        report,
-        covariance,
-    })
+        }
+        (Intrinsics::Free, _) => IntrinsicsEstimate {
+            focal_scale: full[SCALE],
+            focal_scale_std: layout.position(SCALE).map(|k| covariance[(k, k)].sqrt()),
+            principal_shift_px: [full[CX], full[CY]],
+            change: Vec::new(),
+        },
+        _ => IntrinsicsEstimate {
+            focal_scale: 0.0,
+            focal_scale_std: None,
+            principal_shift_px: [0.0, 0.0],
+            change: Vec::new(),
+        },
+    }
 }
 
 /// `V Λ^½` of the intrinsics' covariance (columns: the principal modes, largest first, those
