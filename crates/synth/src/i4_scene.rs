@@ -107,24 +107,66 @@ pub fn i4_scene(
     seed: u64,
 ) -> Scene {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mechanism = Mechanism {
+        params,
+        legs,
+        q,
+        pose,
+        cam_from_base,
+    };
     let mut objects: Vec<Object> = Vec::new();
-    let to_cam = |p: Point3<f64>| cam_from_base * p;
-    let a = joints_a(params, q);
-    let b = joints_b(params, pose);
+    push_legs(&mut objects, &mechanism);
+    push_rails_and_plate(&mut objects, &mechanism, style);
+    // The floor, the clutter and the occluders draw from `rng` in this order.
+    push_floor(&mut objects, cam_from_base, style, &mut rng);
+    push_clutter(&mut objects, cam_from_base, style, &mut rng);
+    push_occluders(&mut objects, &mechanism, style.occluders, &mut rng);
+    let to_light = (cam_from_base.rotation * style.to_light_in_base).normalize();
+    Scene {
+        objects,
+        lighting: Lighting {
+            to_light,
+            ambient: style.ambient,
+            exposure: style.exposure,
+            sky: 15.0,
+        },
+    }
+}
+
+/// The mechanism in one photo: its parameters and bars, the encoders and plate pose, and where
+/// the camera is (`cam_from_base`).
+struct Mechanism<'a> {
+    params: &'a Params,
+    legs: &'a LegGeometry,
+    q: &'a Joints,
+    pose: &'a Pose,
+    cam_from_base: &'a Isometry3<f64>,
+}
+
+impl Mechanism<'_> {
+    /// A base-frame point in the camera frame.
+    fn to_cam(&self, p: Point3<f64>) -> Point3<f64> {
+        self.cam_from_base * p
+    }
+}
+
+/// The bars, their joints, the parallelograms' short sides and the carriages.
+fn push_legs(objects: &mut Vec<Object>, m: &Mechanism) {
+    let (params, legs) = (m.params, m.legs);
+    let a = joints_a(params, m.q);
+    let b = joints_b(params, m.pose);
     let r = legs.bar_radius;
     let joint_r = JOINT_RADIUS_FACTOR * r;
-
-    // The bars, their joints, and the parallelograms' short sides.
     for leg in 0..4 {
         let e = legs.bar_spacing_dir_in_base[leg].normalize() * legs.bar_half_spacing[leg];
         for side in Side::BOTH {
-            let axis = bar_axis(params, legs, q, pose, leg, side);
+            let axis = bar_axis(params, legs, m.q, m.pose, leg, side);
             let top = axis.point;
             let bottom = axis.point + params.l * axis.dir;
             objects.push(Object {
                 shape: Shape::Cylinder {
-                    a: to_cam(top),
-                    b: to_cam(bottom),
+                    a: m.to_cam(top),
+                    b: m.to_cam(bottom),
                     radius: r,
                 },
                 surface: Surface::Matte(BAR_ALBEDO),
@@ -133,7 +175,7 @@ pub fn i4_scene(
             for centre in [top, bottom] {
                 objects.push(Object {
                     shape: Shape::Sphere {
-                        centre: to_cam(centre),
+                        centre: m.to_cam(centre),
                         radius: joint_r,
                     },
                     surface: Surface::Matte(0.6),
@@ -144,8 +186,8 @@ pub fn i4_scene(
         for centre in [a[leg], b[leg]] {
             objects.push(Object {
                 shape: Shape::Cylinder {
-                    a: to_cam(centre - e),
-                    b: to_cam(centre + e),
+                    a: m.to_cam(centre - e),
+                    b: m.to_cam(centre + e),
                     radius: 0.6 * r,
                 },
                 surface: Surface::Matte(0.5),
@@ -154,17 +196,22 @@ pub fn i4_scene(
         }
         // The carriage above joint A_j.
         objects.push(cuboid(
-            cam_from_base,
+            m.cam_from_base,
             a[leg] + Vector3::new(0.0, 0.0, joint_r + 0.022),
             Vector3::new(0.06, 0.07, 0.02),
             0.45,
             MECHANISM_TAG,
         ));
     }
-    // The two rails, above the carriages.
+}
+
+/// The two rails above the carriages, the two plate parts, and the board on part a.
+fn push_rails_and_plate(objects: &mut Vec<Object>, m: &Mechanism, style: &SceneStyle) {
+    let params = m.params;
+    let joint_r = JOINT_RADIUS_FACTOR * m.legs.bar_radius;
     for y in [0.0, 2.0 * params.h] {
         objects.push(cuboid(
-            cam_from_base,
+            m.cam_from_base,
             Point3::new(0.0, y, joint_r + 0.06),
             Vector3::new(1.6, 0.03, 0.018),
             0.35,
@@ -172,12 +219,12 @@ pub fn i4_scene(
         ));
     }
     // Plate parts: a spans B1, B2 (y from −70 to +120 mm about C_a), b spans B3, B4.
-    let c_a = pose.c_a_in_base;
-    let c_b = c_a + Vector3::new(pose.delta, 2.0 * params.d, 0.0);
+    let c_a = m.pose.c_a_in_base;
+    let c_b = c_a + Vector3::new(m.pose.delta, 2.0 * params.d, 0.0);
     let half_x = params.s + 0.03;
     for (centre, y_low, y_high) in [(c_a, -0.07, 0.12), (c_b, -0.12, 0.07)] {
         objects.push(cuboid(
-            cam_from_base,
+            m.cam_from_base,
             centre + Vector3::new(0.0, (y_low + y_high) / 2.0, PLATE_TOP - 0.012),
             Vector3::new(half_x, (y_high - y_low) / 2.0, 0.012),
             0.55,
@@ -188,7 +235,7 @@ pub fn i4_scene(
         let base_from_board = Translation3::from(c_a.coords) * part_a_from_board;
         objects.push(Object {
             shape: Shape::Plane {
-                cam_from_plane: cam_from_base * base_from_board,
+                cam_from_plane: m.cam_from_base * base_from_board,
                 half: Some(printed_half_extent(board)),
             },
             surface: Surface::Checker {
@@ -199,7 +246,15 @@ pub fn i4_scene(
             tag: PLATE_BOARD_TAG,
         });
     }
-    // The floor.
+}
+
+/// The textured floor at `style.floor_z` (base frame); its texture seed is `rng`'s next draw.
+fn push_floor(
+    objects: &mut Vec<Object>,
+    cam_from_base: &Isometry3<f64>,
+    style: &SceneStyle,
+    rng: &mut ChaCha8Rng,
+) {
     let (mean, contrast) = match style.background {
         Background::Dark => (0.25, 0.08),
         Background::Bright => (0.8, 0.07),
@@ -218,6 +273,15 @@ pub fn i4_scene(
         },
         tag: FLOOR_TAG,
     });
+}
+
+/// `style.clutter` random objects on the floor, boxes and cables in turn.
+fn push_clutter(
+    objects: &mut Vec<Object>,
+    cam_from_base: &Isometry3<f64>,
+    style: &SceneStyle,
+    rng: &mut ChaCha8Rng,
+) {
     for k in 0..style.clutter {
         let centre = Point3::new(
             rng.gen_range(-0.8..0.8),
@@ -253,8 +317,8 @@ pub fn i4_scene(
             let lift = Vector3::new(0.0, 0.0, radius);
             objects.push(Object {
                 shape: Shape::Cylinder {
-                    a: to_cam(centre - along + lift),
-                    b: to_cam(centre + along + lift),
+                    a: cam_from_base * (centre - along + lift),
+                    b: cam_from_base * (centre + along + lift),
                     radius,
                 },
                 surface: Surface::Matte(albedo),
@@ -262,15 +326,19 @@ pub fn i4_scene(
             });
         }
     }
-    for _ in 0..style.occluders {
+}
+
+/// `count` random spheres between the camera and a random bar, each hiding part of it.
+fn push_occluders(objects: &mut Vec<Object>, m: &Mechanism, count: usize, rng: &mut ChaCha8Rng) {
+    for _ in 0..count {
         let leg = rng.gen_range(0..4);
         let side = if rng.gen_bool(0.5) {
             Side::Plus
         } else {
             Side::Minus
         };
-        let axis = bar_axis(params, legs, q, pose, leg, side);
-        let target = to_cam(axis.point + rng.gen_range(0.2..0.8) * params.l * axis.dir);
+        let axis = bar_axis(m.params, m.legs, m.q, m.pose, leg, side);
+        let target = m.to_cam(axis.point + rng.gen_range(0.2..0.8) * m.params.l * axis.dir);
         let centre = Point3::from(target.coords * rng.gen_range(0.4..0.7));
         objects.push(Object {
             shape: Shape::Sphere {
@@ -280,16 +348,6 @@ pub fn i4_scene(
             surface: Surface::Matte(rng.gen_range(0.1..0.9)),
             tag: OCCLUDER_TAG,
         });
-    }
-    let to_light = (cam_from_base.rotation * style.to_light_in_base).normalize();
-    Scene {
-        objects,
-        lighting: Lighting {
-            to_light,
-            ambient: style.ambient,
-            exposure: style.exposure,
-            sky: 15.0,
-        },
     }
 }
 

@@ -16,10 +16,10 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::axes::{generate, AxisNoise, Scenario, SynthError};
+use crate::axes::{generate, AxisNoise, Scenario, SynthError, SyntheticSet};
 use crate::board::{board_poses, Board};
 use crate::i4_scene::{
-    i4_scene, limbs_truth, printed_half_extent, Background, LimbsFile, SceneStyle,
+    i4_scene, limbs_truth, printed_half_extent, Background, LimbsFile, PhotoTruth, SceneStyle,
 };
 use crate::scene::{render, Imaging, Lighting, Object, RayGrid, Scene, Shape, Surface};
 
@@ -135,6 +135,12 @@ struct LegShot {
     seed: u64,
 }
 
+/// The leg photos before rendering: their scenes, and the truth of every bar's limbs.
+struct LegPhotos {
+    shots: Vec<LegShot>,
+    truth: Vec<PhotoTruth>,
+}
+
 /// Renders and writes the dataset. `progress(done, total)` is called after each photo.
 pub fn simulate(
     preset: &Preset,
@@ -153,15 +159,94 @@ pub fn simulate(
         });
     }
     let scenario = &preset.scenario;
-    let params = &scenario.truth;
     let set = generate(scenario, seed)?;
-    let cam_from_base = set.cam_from_base;
-    let camera = &preset.camera;
+    // Every random draw below comes from `rng`, in this order.
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_1e65);
+    let legs = leg_photos(preset, &set, &mut rng)?;
+    let straightness = match preset.straightness {
+        Some(line) => straightness_rows(&scenario.truth, line)?,
+        None => Vec::new(),
+    };
+    let board_poses = board_poses(
+        &preset.camera,
+        &preset.board,
+        preset.board_photos,
+        preset.board_distance,
+        preset.board_tilt_deg,
+        rng.gen(),
+    )
+    .map_err(|e| SimulateError::Boards(e.to_string()))?;
 
-    // Scenes and truth of the leg photos; a photo that sees no bar stops everything here.
+    // Write into a sibling folder, renamed into place at the end.
+    let staging = staging_folder(out);
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(|e| write_error(&staging, &e))?;
+    }
+    for sub in ["legs", "camera"] {
+        let dir = staging.join(sub);
+        std::fs::create_dir_all(&dir).map_err(|e| write_error(&dir, &e))?;
+    }
+    render_photos(
+        preset,
+        &staging,
+        &legs.shots,
+        &board_poses,
+        &mut rng,
+        progress,
+    )?;
+
+    let tool = ToolStamp::of_this_process();
+    let prior_placement = perturbed_placement(scenario, preset.camera_prior_error, &mut rng);
+    let counts = (legs.shots.len(), board_poses.len());
+    let texts = [
+        ("i4.toml", i4_toml(preset, prior_placement, &tool)),
+        ("legs.csv", legs_csv::to_csv(&set.rows)),
+        ("truth.json", truth_json(preset, &set.cam_from_base)),
+        (
+            "truth-limbs.json",
+            serde_json::to_string(&LimbsFile { photos: legs.truth }).unwrap_or_default(),
+        ),
+        ("README.md", readme(preset, seed, counts, &tool)),
+    ];
+    for (name, text) in texts {
+        let path = staging.join(name);
+        std::fs::write(&path, text).map_err(|e| write_error(&path, &e))?;
+    }
+    if !straightness.is_empty() {
+        let path = staging.join("straightness.csv");
+        std::fs::write(&path, straightness_csv(&straightness))
+            .map_err(|e| write_error(&path, &e))?;
+    }
+    if out.exists() {
+        std::fs::remove_dir_all(out).map_err(|e| write_error(out, &e))?;
+    }
+    std::fs::rename(&staging, out).map_err(|e| write_error(out, &e))?;
+    Ok(Summary {
+        leg_photos: counts.0,
+        board_photos: counts.1,
+        bytes: folder_bytes(out),
+    })
+}
+
+fn write_error(path: &Path, e: &dyn std::fmt::Display) -> SimulateError {
+    SimulateError::Write {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// The scene and limb truth of each leg photo, drawing from `rng` its scene's seed, then its
+/// noise seed; a photo that sees no bar is an error.
+fn leg_photos(
+    preset: &Preset,
+    set: &SyntheticSet,
+    rng: &mut ChaCha8Rng,
+) -> Result<LegPhotos, SimulateError> {
+    let scenario = &preset.scenario;
+    let params = &scenario.truth;
+    let cam_from_base = set.cam_from_base;
     let mut shots = Vec::with_capacity(set.rows.len());
-    let mut limbs = Vec::with_capacity(set.rows.len());
+    let mut truths = Vec::with_capacity(set.rows.len());
     for (row, pose) in set.rows.iter().zip(&set.poses) {
         let scene = i4_scene(
             params,
@@ -178,7 +263,7 @@ pub fn simulate(
             &row.q,
             pose,
             &cam_from_base,
-            camera,
+            &preset.camera,
             &scene,
             &row.image,
         );
@@ -190,40 +275,30 @@ pub fn simulate(
                 delta: pose.delta,
             });
         }
-        limbs.push(truth);
+        truths.push(truth);
         shots.push(LegShot {
             image: row.image.clone(),
             scene,
             seed: rng.gen(),
         });
     }
-    let straightness = match preset.straightness {
-        Some(line) => straightness_rows(params, line)?,
-        None => Vec::new(),
-    };
-    let board_poses = board_poses(
-        camera,
-        &preset.board,
-        preset.board_photos,
-        preset.board_distance,
-        preset.board_tilt_deg,
-        rng.gen(),
-    )
-    .map_err(|e| SimulateError::Boards(e.to_string()))?;
+    Ok(LegPhotos {
+        shots,
+        truth: truths,
+    })
+}
 
-    // Write into a sibling folder, renamed into place at the end.
-    let staging = staging_folder(out);
-    let write_error = |path: &Path, e: &dyn std::fmt::Display| SimulateError::Write {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    };
-    if staging.exists() {
-        std::fs::remove_dir_all(&staging).map_err(|e| write_error(&staging, &e))?;
-    }
-    for sub in ["legs", "camera"] {
-        let dir = staging.join(sub);
-        std::fs::create_dir_all(&dir).map_err(|e| write_error(&dir, &e))?;
-    }
+/// Renders the leg photos, then the board photos (drawing from `rng` the wall's seed, then
+/// each board photo's noise seed), into `staging` as PNG.
+fn render_photos(
+    preset: &Preset,
+    staging: &Path,
+    shots: &[LegShot],
+    board_poses: &[Isometry3<f64>],
+    rng: &mut ChaCha8Rng,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(), SimulateError> {
+    let camera = &preset.camera;
     let rays = RayGrid::new(camera);
     let total = shots.len() + board_poses.len();
     let mut done = 0;
@@ -233,7 +308,7 @@ pub fn simulate(
             .ok_or_else(|| write_error(&path, &"image buffer of the wrong size"))?;
         image.save(&path).map_err(|e| write_error(&path, &e))
     };
-    for shot in &shots {
+    for shot in shots {
         save(
             &shot.image,
             render(&shot.scene, &rays, &preset.imaging, shot.seed),
@@ -252,9 +327,12 @@ pub fn simulate(
         done += 1;
         progress(done, total);
     }
+    Ok(())
+}
 
-    let tool = ToolStamp::of_this_process();
-    let prior_placement = perturbed_placement(scenario, preset.camera_prior_error, &mut rng);
+/// `i4.toml`: the prior, the legs, both boards and the perturbed camera placement.
+fn i4_toml(preset: &Preset, prior_placement: CameraPrior, tool: &ToolStamp) -> String {
+    let scenario = &preset.scenario;
     let plate_board = preset.style.plate_board.as_ref();
     let config = I4Config {
         prior: scenario.prior,
@@ -269,6 +347,17 @@ pub fn simulate(
         }),
         camera_prior: Some(prior_placement),
     };
+    format!(
+        "# Synthetic I4 dataset, written by {} {}\n{}",
+        tool.name,
+        tool.version,
+        config.to_toml()
+    )
+}
+
+/// `truth.json`: the true parameters, intrinsics, `cam_from_base` and plate board pose.
+fn truth_json(preset: &Preset, cam_from_base: &Isometry3<f64>) -> String {
+    let (scenario, camera) = (&preset.scenario, &preset.camera);
     let truth = TruthFile {
         params: scenario.truth,
         camera: Some(serde_json::json!({
@@ -276,11 +365,27 @@ pub fn simulate(
             "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
             "dist": camera.dist(),
         })),
-        cam_from_base: matrix_of(&cam_from_base),
+        cam_from_base: matrix_of(cam_from_base),
         legs: LegsConfig::from_geometry(&scenario.legs),
-        plate_board_in_part_a: plate_board.map(|(_, pose)| matrix_of(pose)),
+        plate_board_in_part_a: preset
+            .style
+            .plate_board
+            .as_ref()
+            .map(|(_, pose)| matrix_of(pose)),
     };
-    let readme = format!(
+    truth.to_json()
+}
+
+/// `README.md`: what the folder holds (`(leg photos, board photos)`) and the command that
+/// made it.
+fn readme(
+    preset: &Preset,
+    seed: u64,
+    (leg_photos, board_photos): (usize, usize),
+    tool: &ToolStamp,
+) -> String {
+    let scenario = &preset.scenario;
+    format!(
         "# Synthetic I4 dataset\n\n\
          Rendered by legcal {}: truth in `truth.json` (the calibration never reads it), every \
          bar's analytic limb lines and visible parts per photo in `truth-limbs.json`. \
@@ -289,56 +394,26 @@ pub fn simulate(
          From a checkout of legcal (replacing this folder):\n\n    \
          cargo run --release -p legcal-cli -- {} --force\n",
         tool.version,
-        shots.len(),
+        leg_photos,
         scenario.lock_photos,
         scenario.free_photos,
-        board_poses.len(),
+        board_photos,
         seed,
         tool.command_line,
         tool.command_line
             .strip_prefix("legcal ")
             .unwrap_or(&tool.command_line)
             .replace(" --force", "")
-    );
-    let texts = [
-        (
-            "i4.toml",
-            format!(
-                "# Synthetic I4 dataset, written by {} {}\n{}",
-                tool.name,
-                tool.version,
-                config.to_toml()
-            ),
-        ),
-        ("legs.csv", legs_csv::to_csv(&set.rows)),
-        ("truth.json", truth.to_json()),
-        (
-            "truth-limbs.json",
-            serde_json::to_string(&LimbsFile { photos: limbs }).unwrap_or_default(),
-        ),
-        ("README.md", readme),
-    ];
-    for (name, text) in texts {
-        let path = staging.join(name);
-        std::fs::write(&path, text).map_err(|e| write_error(&path, &e))?;
+    )
+}
+
+/// `straightness.csv`: one row of encoder readings (m) per point of the line.
+fn straightness_csv(rows: &[[f64; 4]]) -> String {
+    let mut text = String::from("q1,q2,q3,q4\n");
+    for q in rows {
+        text.push_str(&format!("{},{},{},{}\n", q[0], q[1], q[2], q[3]));
     }
-    if !straightness.is_empty() {
-        let mut text = String::from("q1,q2,q3,q4\n");
-        for q in &straightness {
-            text.push_str(&format!("{},{},{},{}\n", q[0], q[1], q[2], q[3]));
-        }
-        let path = staging.join("straightness.csv");
-        std::fs::write(&path, text).map_err(|e| write_error(&path, &e))?;
-    }
-    if out.exists() {
-        std::fs::remove_dir_all(out).map_err(|e| write_error(out, &e))?;
-    }
-    std::fs::rename(&staging, out).map_err(|e| write_error(out, &e))?;
-    Ok(Summary {
-        leg_photos: shots.len(),
-        board_photos: board_poses.len(),
-        bytes: folder_bytes(out),
-    })
+    text
 }
 
 fn staging_folder(out: &Path) -> PathBuf {
