@@ -12,6 +12,8 @@
 //! [`uncertainty::propagate`] turns the axes' covariances into parameter standard deviations.
 //! The math is in `docs/math/identification.md`.
 
+#![warn(missing_docs)]
+
 pub mod plan;
 pub mod step1;
 pub mod step2;
@@ -30,61 +32,119 @@ pub use plan::{lock_groups, plan, LockGroup, Plan, Reading, LOCK_TOLERANCE_M};
 /// photos or quantity at fault.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum IdentifyError {
+    /// No photo has the set `lockj` of an actuator.
     #[error("no photo with set lock{actuator}: step 1 needs at least 2 photos with actuator {actuator} locked while the others move")]
-    NoLockSet { actuator: usize },
+    NoLockSet {
+        /// The actuator, 1-based.
+        actuator: usize,
+    },
+    /// An actuator's lock set holds a single photo.
     #[error("set lock{actuator} holds one photo ({image}): step 1 needs at least 2 photos with actuator {actuator} locked")]
-    LockSetTooSmall { actuator: usize, image: String },
+    LockSetTooSmall {
+        /// The actuator, 1-based.
+        actuator: usize,
+        /// That photo's file name.
+        image: String,
+    },
+    /// A photo of a lock set shares its locked encoder reading with no other photo of the set.
     #[error("set lock{actuator} is not locked: q{actuator} takes {positions} values from {low:.6} to {high:.6} m, and {image} (q{actuator} = {q:.6} m) shares its value with no other lock{actuator} photo (within 10 µm); fix its set or its encoder reading")]
     LockNotHeld {
+        /// The actuator, 1-based.
         actuator: usize,
+        /// The photo alone at its reading.
         image: String,
+        /// Its reading of the locked actuator (m).
         q: f64,
+        /// The set's lowest reading of that actuator (m).
         low: f64,
+        /// The set's highest reading (m).
         high: f64,
+        /// How many distinct lock positions the set holds.
         positions: usize,
     },
+    /// A bar of the locked leg is seen in fewer than 2 photos of its lock group.
     #[error("actuator {actuator} locked at q{actuator} = {q_locked:.6} m: leg {actuator}'s side {side:+} bar is seen in {seen} of its photos ({}), step 1 needs at least 2", images.join(", "))]
     TooFewBarsInGroup {
+        /// The actuator (and leg), 1-based.
         actuator: usize,
+        /// The group's locked encoder reading (m).
         q_locked: f64,
+        /// The bar's side, ±1.
         side: i8,
+        /// In how many of the group's photos the bar is seen.
         seen: usize,
+        /// The group's photos.
         images: Vec<String>,
     },
+    /// A lock group's bar axes are nearly parallel: they determine no joint centre.
     #[error("actuator {actuator} locked at q{actuator} = {q_locked:.6} m: the side {side:+} bar axes are (nearly) parallel, so they pin down no joint centre; move the plate further between these photos ({})", images.join(", "))]
     DegenerateLockGroup {
+        /// The actuator (and leg), 1-based.
         actuator: usize,
+        /// The group's locked encoder reading (m).
         q_locked: f64,
+        /// The bar's side, ±1.
         side: i8,
+        /// The group's photos.
         images: Vec<String>,
     },
+    /// Step 1's joint centres do not determine the base axes.
     #[error("step 1 cannot find the rails: {reason}")]
-    DegenerateRails { reason: String },
+    DegenerateRails {
+        /// What is degenerate.
+        reason: String,
+    },
+    /// Step 2's system has no unique solution.
     #[error("step 2 is degenerate: {reason}")]
-    DegenerateStep2 { reason: String },
+    DegenerateStep2 {
+        /// What is degenerate.
+        reason: String,
+    },
+    /// Too few photos see both legs of a pair for step 3.
     #[error("step 3 needs at least 2 photos with both legs of a pair seen (legs 1–2: {pair_a}, legs 3–4: {pair_b})")]
-    TooFewPosesForLength { pair_a: usize, pair_b: usize },
+    TooFewPosesForLength {
+        /// Photos with legs 1 and 2 seen (in step 3: pairs of such photos).
+        pair_a: usize,
+        /// The same for legs 3 and 4.
+        pair_b: usize,
+    },
+    /// Step 3's cost has no usable minimum in `L`.
     #[error("step 3 cannot find L: {reason}")]
-    DegenerateLength { reason: String },
+    DegenerateLength {
+        /// Why.
+        reason: String,
+    },
+    /// Too few photos for step 4's `S` or `D`.
     #[error("step 4 needs photos with both legs of a pair (for S: {s_values}) and legs 1, 3 or 2, 4 (for D: {d_values}) seen")]
-    TooFewPosesForPlate { s_values: usize, d_values: usize },
+    TooFewPosesForPlate {
+        /// Values of `S` available (photos with both legs of a pair seen).
+        s_values: usize,
+        /// Values of `D` available (photos with legs 1, 3 or 2, 4 seen).
+        d_values: usize,
+    },
 }
 
 /// The report of the four steps.
 #[derive(Clone, Debug, Serialize)]
 pub struct FourStepReport {
+    /// Joint centres and base axes.
     pub step1: step1::Step1Report,
+    /// Encoder offsets and `H`.
     pub step2: step2::Step2Report,
+    /// `L`.
     pub step3: step34::Step3Report,
+    /// `S` and `D`.
     pub step4: step34::Step4Report,
 }
 
 /// The four-step estimate.
 #[derive(Clone, Debug)]
 pub struct FourStep {
+    /// The seven parameters (m).
     pub params: Params,
     /// The base frame in the camera frame (origin `A1⁰`).
     pub cam_from_base: Isometry3<f64>,
+    /// Each step's report.
     pub report: FourStepReport,
 }
 

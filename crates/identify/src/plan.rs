@@ -29,6 +29,7 @@ pub struct LockGroup {
 /// The groups for step 1, and the warnings raised while forming them.
 #[derive(Clone, Debug)]
 pub struct Plan {
+    /// Every actuator's locked groups, actuator 1 first.
     pub groups: Vec<LockGroup>,
 }
 
@@ -41,8 +42,11 @@ fn leg_seen(photo: &Photo, leg: usize) -> bool {
 /// What the pose-set checks need of a photo: its name, encoder readings and set.
 #[derive(Clone, Copy, Debug)]
 pub struct Reading<'a> {
+    /// The photo's file name.
     pub image: &'a str,
+    /// Encoder readings `q1…q4` (m).
     pub q: &'a [f64; 4],
+    /// Its pose set (`lockj` or free).
     pub set: PoseSet,
 }
 

@@ -31,10 +31,13 @@ pub const MAX_STEP1_CONDITION: f64 = 1e8;
 /// The fit of one sphere centre to the axes through it.
 #[derive(Clone, Debug, Serialize)]
 pub struct CentreFit {
+    /// The bar's side, ±1.
     pub side: i8,
+    /// Axes fitted (one per photo of the group that sees the bar).
     pub lines: usize,
     /// RMS distance from the fitted centre to the axes (m).
     pub rms_distance_m: f64,
+    /// Largest distance from the fitted centre to an axis (m).
     pub worst_distance_m: f64,
     /// Largest over smallest non-trivial singular value of the stacked system.
     pub condition: f64,
@@ -43,9 +46,13 @@ pub struct CentreFit {
 /// One locked group's result.
 #[derive(Clone, Debug, Serialize)]
 pub struct GroupReport {
+    /// The locked actuator (and leg), 1-based.
     pub actuator: usize,
+    /// Its encoder reading (m).
     pub q_locked: f64,
+    /// The group's photos.
     pub images: Vec<String>,
+    /// The fit of each bar's sphere centre.
     pub sides: Vec<CentreFit>,
     /// `A_{j,m}` in the camera frame (m).
     pub joint_centre_in_cam: [f64; 3],
@@ -54,6 +61,7 @@ pub struct GroupReport {
 /// What step 1 found and how well.
 #[derive(Clone, Debug, Serialize)]
 pub struct Step1Report {
+    /// Every locked group's fit.
     pub groups: Vec<GroupReport>,
     /// RMS distance of the joint centres from the two fitted parallel rail lines (m).
     pub rail_rms_m: f64,
@@ -62,11 +70,15 @@ pub struct Step1Report {
 /// The base frame and the joint centres at zero encoder reading, in the camera frame.
 #[derive(Clone, Debug)]
 pub struct Step1 {
+    /// `x_B` (along the rails), unit vector in the camera frame.
     pub x_b_in_cam: Vector3<f64>,
+    /// `y_B`, unit vector in the camera frame.
     pub y_b_in_cam: Vector3<f64>,
+    /// `z_B` (normal to the rail plane, away from the plate), unit vector in the camera frame.
     pub z_b_in_cam: Vector3<f64>,
-    /// `A_j⁰`, legs 1..4.
+    /// `A_j⁰`, legs 1..4 (m, camera frame).
     pub a0_in_cam: [Point3<f64>; 4],
+    /// How well.
     pub report: Step1Report,
 }
 

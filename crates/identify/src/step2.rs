@@ -26,6 +26,7 @@ use crate::IdentifyError;
 pub struct Step2Report {
     /// Closed-form start `(q02, q03, q04, H)`, m.
     pub start: [f64; 4],
+    /// The least-squares refinement from that start.
     pub solver: Report,
     /// Final `V_p·V_q|cam − V_p·V_q|base` for (p, q) = 11, 12, 13, 22, 23, 33 (m²).
     pub residuals_m2: [f64; 6],
@@ -34,10 +35,15 @@ pub struct Step2Report {
 /// `(q02, q03, q04, H)`.
 #[derive(Clone, Debug)]
 pub struct Step2 {
+    /// Encoder offset of actuator 2 (m).
     pub q02: f64,
+    /// Encoder offset of actuator 3 (m).
     pub q03: f64,
+    /// Encoder offset of actuator 4 (m).
     pub q04: f64,
+    /// Half the distance between the rails (m).
     pub h: f64,
+    /// How well.
     pub report: Step2Report,
 }
 

@@ -169,11 +169,13 @@ fn std_dev(values: &[f64]) -> f64 {
 /// What step 4 found.
 #[derive(Clone, Debug, Serialize)]
 pub struct Step4Report {
-    /// Values of `|B1B2|/2`, `|B3B4|/2` used (count) and their standard deviation (m).
+    /// Values of `|B1B2|/2`, `|B3B4|/2` used.
     pub s_count: usize,
+    /// Their standard deviation (m).
     pub s_spread_m: f64,
-    /// Values of `H + (L/2)(u3 − u1)·y_B` and `H + (L/2)(u4 − u2)·y_B` used, and their spread.
+    /// Values of `H + (L/2)(u3 − u1)·y_B` and `H + (L/2)(u4 − u2)·y_B` used.
     pub d_count: usize,
+    /// Their standard deviation (m).
     pub d_spread_m: f64,
 }
 

@@ -10,12 +10,15 @@
 //! Degenerate cases: a rank-deficient `JᵀJ` is handled by the damping (λ grows until the system
 //! is solvable); [`covariance`] reports `None` for a rank-deficient information matrix.
 
+#![warn(missing_docs)]
+
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
 /// Stopping rules.
 #[derive(Clone, Copy, Debug)]
 pub struct Options {
+    /// At most this many accepted or failed iterations.
     pub max_iterations: usize,
     /// Stop when `max |Jᵀr|` falls below this (units of the cost per unit of x).
     pub gradient_tolerance: f64,
@@ -23,6 +26,7 @@ pub struct Options {
     pub step_tolerance: f64,
     /// Stop when the relative decrease of the cost falls below this.
     pub cost_tolerance: f64,
+    /// The damping `λ` of the first step (relative to `diag(JᵀJ)`).
     pub initial_lambda: f64,
 }
 
@@ -61,10 +65,15 @@ pub enum Termination {
 /// What happened during a solve.
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
+    /// Why it stopped.
     pub termination: Termination,
+    /// `F(x0) = ½|r(x0)|²` (units of the residuals, squared).
     pub initial_cost: f64,
+    /// `F` at the estimate.
     pub final_cost: f64,
+    /// Iterations run.
     pub iterations: usize,
+    /// Number of residuals `m`.
     pub residual_count: usize,
     /// `√(2F/m)`, the RMS of the final residuals.
     pub final_rms: f64,
@@ -76,9 +85,13 @@ pub struct Report {
 /// residual variance).
 #[derive(Clone, Debug)]
 pub struct Solution {
+    /// The estimate (the last accepted point).
     pub x: DVector<f64>,
+    /// What happened.
     pub report: Report,
+    /// `JᵀJ` at `x`.
     pub jtj: DMatrix<f64>,
+    /// `r(x)`.
     pub residuals: DVector<f64>,
 }
 

@@ -9,7 +9,9 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 /// A 3-D line: a point on it and a unit direction.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Line3 {
+    /// A point on the line (m, the line's frame).
     pub point: Point3<f64>,
+    /// Unit direction (the line's frame).
     pub dir: Vector3<f64>,
 }
 
@@ -51,8 +53,10 @@ impl Line3 {
 /// Why a camera placement cannot be built.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum PlacementError {
+    /// `position` and `look_at` coincide: no viewing direction.
     #[error("camera position and look_at coincide")]
     NoViewDirection,
+    /// `image_up` is parallel to the viewing direction.
     #[error("image_up is parallel to the viewing direction")]
     UpAlongView,
 }

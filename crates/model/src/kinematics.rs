@@ -42,33 +42,66 @@ pub const SINGULAR_TOLERANCE_M: f64 = 1e-9;
 /// along `x_B`. The end-effector point is `E = C_a + D y_B`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pose {
+    /// Point `C_a` of plate part a (m, base frame).
     pub c_a_in_base: Point3<f64>,
+    /// Slide `δ` of part b relative to part a along `x_B` (m).
     pub delta: f64,
 }
 
 /// Why a configuration has no (regular) solution.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum KinematicsError {
+    /// An encoder reading or pose coordinate is NaN or infinite.
     #[error("input {name} is not finite ({value})")]
-    NotFinite { name: &'static str, value: f64 },
+    NotFinite {
+        /// Which input (`q1`…`q4`, `C_a.x`, …).
+        name: &'static str,
+        /// Its value (m).
+        value: f64,
+    },
+    /// The parameters themselves are invalid.
     #[error(transparent)]
     InvalidParams(#[from] crate::ParamError),
+    /// A rod is too short to reach its plate joint.
     #[error("leg {leg} cannot reach its plate joint: it would need {needed_m:.6} m of the {length_m:.6} m rod in the plane across the rail")]
     Unreachable {
+        /// The leg, 1-based.
         leg: usize,
+        /// The rod length the configuration would need across the rail (m).
         needed_m: f64,
+        /// The rod length `L` (m).
         length_m: f64,
     },
+    /// Two legs of one rail are parallel: a parallel singularity.
     #[error(
         "legs {first} and {second} are parallel (a{second} − a{first} = 2S): parallel singularity"
     )]
-    ParallelLegs { first: usize, second: usize },
+    ParallelLegs {
+        /// The first leg, 1-based.
+        first: usize,
+        /// The second leg, 1-based.
+        second: usize,
+    },
+    /// Two carriages of one rail sit inside the plate span: the other working mode.
     #[error("carriages {first} and {second} sit inside the plate span (a{second} − a{first} < 2S): the other working mode")]
-    OtherWorkingMode { first: usize, second: usize },
+    OtherWorkingMode {
+        /// The first carriage, 1-based.
+        first: usize,
+        /// The second carriage, 1-based.
+        second: usize,
+    },
+    /// The plate would be above the rail plane.
     #[error("the plate must be below the rail plane (C_a·z < 0), got C_a·z = {z_m:.6} m")]
-    PlateNotBelowRails { z_m: f64 },
+    PlateNotBelowRails {
+        /// `C_a·z_B` (m).
+        z_m: f64,
+    },
+    /// The two plate parts cannot be joined at these encoder readings.
     #[error("the two plate parts cannot meet: {reason}")]
-    PlateUnreachable { reason: &'static str },
+    PlateUnreachable {
+        /// Which condition fails.
+        reason: &'static str,
+    },
 }
 
 fn finite(name: &'static str, value: f64) -> Result<f64, KinematicsError> {

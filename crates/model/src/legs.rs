@@ -13,11 +13,14 @@ use crate::{Line3, Params};
 /// Which bar of a parallelogram: through `A_j + w_j e_j` (`Plus`) or `A_j − w_j e_j` (`Minus`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum Side {
+    /// The bar through `A_j + w_j e_j` (the dataset's `+1`).
     Plus,
+    /// The bar through `A_j − w_j e_j` (the dataset's `−1`).
     Minus,
 }
 
 impl Side {
+    /// Both sides, `Plus` first.
     pub const BOTH: [Side; 2] = [Side::Plus, Side::Minus];
 
     /// `+1.0` or `−1.0`.
@@ -50,8 +53,11 @@ impl Side {
 /// frame), per leg (`i4.toml`'s `[legs]`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LegGeometry {
+    /// Radius of every bar (m).
     pub bar_radius: f64,
+    /// Half-length `w_j` of each leg's short sides (m).
     pub bar_half_spacing: [f64; 4],
+    /// Unit direction `e_j` of each leg's short sides (base frame).
     pub bar_spacing_dir_in_base: [Vector3<f64>; 4],
 }
 

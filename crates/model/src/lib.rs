@@ -16,6 +16,8 @@
 //! `z < 0`), `y_B = z_B × x_B`; rail 1 (actuators 1, 2) at `y = 0`, rail 2 (3, 4) at `y = 2H`.
 //! Arrays of four hold legs 1..4 at indices 0..3.
 
+#![warn(missing_docs)]
+
 pub mod frames;
 pub mod kinematics;
 pub mod legs;

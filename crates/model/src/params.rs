@@ -14,15 +14,22 @@ pub const PARAM_NAMES: [&str; 7] = ["H", "q02", "q03", "q04", "S", "D", "L"];
 /// - `l`: length of the equivalent single rods `A_j B_j`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Params {
+    /// `H`: half the distance between the two rails (m).
     #[serde(rename = "H")]
     pub h: f64,
+    /// Encoder offset of actuator 2 (m).
     pub q02: f64,
+    /// Encoder offset of actuator 3 (m).
     pub q03: f64,
+    /// Encoder offset of actuator 4 (m).
     pub q04: f64,
+    /// `S`: half the distance between `B1` and `B2` (m).
     #[serde(rename = "S")]
     pub s: f64,
+    /// `D`: half the offset along `y_B` between the two plate parts (m).
     #[serde(rename = "D")]
     pub d: f64,
+    /// `L`: length of the equivalent single rods (m).
     #[serde(rename = "L")]
     pub l: f64,
 }
@@ -30,12 +37,28 @@ pub struct Params {
 /// A parameter set that no mechanism can have.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum ParamError {
+    /// A parameter is NaN or infinite.
     #[error("parameter {name} = {value} is not a finite number")]
-    NotFinite { name: &'static str, value: f64 },
+    NotFinite {
+        /// The parameter's name ([`PARAM_NAMES`]).
+        name: &'static str,
+        /// Its value (m).
+        value: f64,
+    },
+    /// A length that must be positive is not.
     #[error("parameter {name} = {value} m must be positive")]
-    NotPositive { name: &'static str, value: f64 },
+    NotPositive {
+        /// The parameter's name ([`PARAM_NAMES`]).
+        name: &'static str,
+        /// Its value (m).
+        value: f64,
+    },
+    /// `H = D`: the direct kinematics is singular.
     #[error("H = D = {value} m: the two plate parts would lie on the rails' mid-plane, the direct kinematics is singular")]
-    EqualHD { value: f64 },
+    EqualHD {
+        /// The common value (m).
+        value: f64,
+    },
 }
 
 impl Params {
