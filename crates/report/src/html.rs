@@ -10,13 +10,21 @@ use crate::validate::{DisplacementTable, LateralTable, Straightness};
 /// One parameter (m).
 #[derive(Clone, Debug)]
 pub struct ParamRow {
+    /// `H`, `q02`, …
     pub name: String,
+    /// The a priori value (m).
     pub prior: f64,
+    /// The four steps' estimate (m).
     pub four_step: f64,
+    /// The refined estimate (m).
     pub refined: f64,
+    /// Its standard deviation (m).
     pub std: f64,
+    /// Its Cramér–Rao bound, nuisance unknowns estimated (m).
     pub crb: f64,
+    /// Its Cramér–Rao bound, nuisance unknowns held (m).
     pub crb_nuisance_held: f64,
+    /// The true value, when the dataset has one (m).
     pub truth: Option<f64>,
 }
 
@@ -25,12 +33,16 @@ pub struct ParamRow {
 pub struct ModeResult {
     /// Estimate and std of the focal scale, when estimated.
     pub focal_scale: Option<(f64, f64)>,
+    /// The seven parameters (m).
     pub params: [f64; 7],
+    /// Their standard deviations (m).
     pub std: [f64; 7],
 }
 
+/// One treatment of the intrinsics in the table of treatments.
 #[derive(Clone, Debug)]
 pub struct ModeRow {
+    /// `fixed`, `prior` or `free`.
     pub mode: String,
     /// `None` when that refinement failed.
     pub result: Option<ModeResult>,
@@ -39,10 +51,15 @@ pub struct ModeRow {
 /// One photo's limb residuals.
 #[derive(Clone, Debug)]
 pub struct PhotoRow {
+    /// The photo.
     pub image: String,
+    /// Limb lines measured in it.
     pub limbs: usize,
+    /// RMS of its limb end residuals (px).
     pub rms_px: f64,
+    /// Its largest limb end residual (px).
     pub worst_px: f64,
+    /// Its limbs down-weighted as outliers.
     pub downweighted: usize,
     /// Relative link to its overlay.
     pub overlay: Option<String>,
@@ -51,27 +68,45 @@ pub struct PhotoRow {
 /// Everything the page shows.
 #[derive(Clone, Debug)]
 pub struct ReportInput {
+    /// The dataset folder.
     pub dataset: String,
+    /// The command line that made the report.
     pub command_line: String,
+    /// The camera's summary: (what, value as shown).
     pub camera: Vec<(String, String)>,
+    /// The seven parameters.
     pub params: Vec<ParamRow>,
+    /// The nuisance unknowns: (name, estimate ± std as shown).
     pub nuisance: Vec<(String, String)>,
+    /// χ² of the limb residuals over its degrees of freedom.
     pub variance_factor: f64,
+    /// The refinement under each treatment of the intrinsics.
     pub intrinsics_modes: Vec<ModeRow>,
+    /// The treatment whose result is reported.
     pub chosen_mode: String,
     /// The board calibration's relative focal std.
     pub focal_prior_std: f64,
     /// Worst first.
     pub photos: Vec<PhotoRow>,
+    /// Every limb end's residual (px).
     pub limb_residuals_px: Vec<f64>,
+    /// The limb lines down-weighted as outliers, as shown.
     pub downweighted: Vec<String>,
+    /// Photos left out (no bar found).
     pub excluded: Vec<String>,
+    /// The plate displacement check (Table 3), when the plate board was seen in two photos.
     pub displacements: Option<DisplacementTable>,
+    /// The same across the line of sight.
     pub lateral: Option<LateralTable>,
+    /// Photos in which the plate board was found.
     pub plate_sightings: usize,
+    /// The straightness check per parameter set (Table 4); empty without `straightness.csv`.
     pub straightness: Vec<Option<Straightness>>,
+    /// Each stage's duration: (stage, s).
     pub stages: Vec<(String, f64)>,
+    /// The quality gates that failed.
     pub failed_gates: Vec<String>,
+    /// Everything the run warned about.
     pub warnings: Vec<String>,
 }
 

@@ -6,5 +6,7 @@
 //!   the direct model, of a line the plate followed).
 //! - [`html`]: `report.html`, one self-contained page with inline SVG plots.
 
+#![warn(missing_docs)]
+
 pub mod html;
 pub mod validate;

@@ -18,7 +18,9 @@ use serde::Serialize;
 /// The plate board seen in one leg photo.
 #[derive(Clone, Debug)]
 pub struct PlateBoardSighting {
+    /// The photo.
     pub image: String,
+    /// Its encoder readings (m).
     pub q: Joints,
     /// Board origin, camera frame (m).
     pub origin_in_cam: Point3<f64>,
@@ -31,8 +33,11 @@ pub struct PlateBoardSighting {
 /// One displacement: measured, and per parameter set the model's and the gap.
 #[derive(Clone, Debug, Serialize)]
 pub struct Displacement {
+    /// The photo the plate moves from.
     pub from: String,
+    /// The photo it moves to.
     pub to: String,
+    /// The board origin's measured displacement `|o_k − o_i|` (m).
     pub measured_m: f64,
     /// Standard deviation of `measured_m` from the two board poses' covariances (m).
     pub measured_std_m: f64,
@@ -43,10 +48,13 @@ pub struct Displacement {
 /// The displacement check for several parameter sets.
 #[derive(Clone, Debug, Serialize)]
 pub struct DisplacementTable {
+    /// The parameter sets' names (`a priori`, `four steps`, `refined`, `truth`, …).
     pub models: Vec<String>,
+    /// Consecutive sightings' displacements.
     pub rows: Vec<Displacement>,
-    /// Per model: RMS and largest |gap| (m).
+    /// Per model: RMS |gap| (m).
     pub rms_m: Vec<f64>,
+    /// Per model: largest |gap| (m).
     pub worst_m: Vec<f64>,
     /// The RMS gap the board measurement's own noise explains (m): a model cannot do better.
     pub noise_rms_m: f64,
@@ -142,10 +150,13 @@ pub fn displacement_gaps(
 /// camera poses.
 #[derive(Clone, Debug, Serialize)]
 pub struct LateralTable {
+    /// The parameter sets' names.
     pub models: Vec<String>,
+    /// Displacements compared.
     pub displacements: usize,
-    /// Per model: RMS and largest norm of the gap across the line of sight (m).
+    /// Per model: RMS norm of the gap across the line of sight (m).
     pub rms_m: Vec<f64>,
+    /// Per model: largest norm of that gap (m).
     pub worst_m: Vec<f64>,
     /// What the board measurement's own noise explains (m).
     pub noise_rms_m: f64,
@@ -198,12 +209,15 @@ pub fn lateral_gaps(
 /// Straightness of a recorded line through the direct model.
 #[derive(Clone, Debug, Serialize)]
 pub struct Straightness {
+    /// The parameter set's name.
     pub model: String,
+    /// Points of the line.
     pub points: usize,
     /// Length of the line covered (m).
     pub length_m: f64,
-    /// RMS and largest distance of the points from their best line (m).
+    /// RMS distance of the points from their best line (m).
     pub rms_m: f64,
+    /// Largest distance of a point from that line (m).
     pub worst_m: f64,
 }
 

@@ -42,6 +42,7 @@ pub struct AxisNoise {
 }
 
 impl AxisNoise {
+    /// Noise-free axes.
     pub const NONE: AxisNoise = AxisNoise {
         direction_in_image_rad: 0.0,
         tilt_rad: 0.0,
@@ -49,8 +50,8 @@ impl AxisNoise {
         depth_m: 0.0,
     };
 
-    /// Direction 0.02°, lateral 0.005 mm, depth 0.5 mm per bar (the identification issue's
-    /// Monte Carlo).
+    /// Direction 0.02°, lateral 0.005 mm, depth 0.5 mm per bar (the identification's Monte
+    /// Carlo in `docs/benchmarks.md`).
     pub fn cylinder_like() -> AxisNoise {
         AxisNoise {
             direction_in_image_rad: 0.02f64.to_radians(),
@@ -64,9 +65,13 @@ impl AxisNoise {
 /// The box the plate point `C_a` (m) and slide `δ` (m) are drawn from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Workspace {
+    /// Range of `C_a·x_B` (m, base frame).
     pub x: (f64, f64),
+    /// Range of `C_a·y_B` (m, base frame).
     pub y: (f64, f64),
+    /// Range of `C_a·z_B` (m, base frame; negative, below the rails).
     pub z: (f64, f64),
+    /// Range of the slide `δ` (m).
     pub delta: (f64, f64),
 }
 
@@ -92,18 +97,27 @@ impl Workspace {
 /// Everything that defines a synthetic axes data set.
 #[derive(Clone, Debug)]
 pub struct Scenario {
+    /// The true parameters (m).
     pub truth: Params,
     /// What `i4.toml` will call the a priori values.
     pub prior: Params,
+    /// The bars (true and as `i4.toml` states them).
     pub legs: LegGeometry,
+    /// The camera's optical centre (m, base frame).
     pub camera_position_in_base: Point3<f64>,
+    /// The point it looks at (m, base frame).
     pub camera_look_at_in_base: Point3<f64>,
+    /// The base direction that points to the top of the image.
     pub camera_up_in_base: Vector3<f64>,
+    /// Photos per locked actuator.
     pub lock_photos: usize,
+    /// Photos with every actuator free.
     pub free_photos: usize,
+    /// Where the poses are drawn from.
     pub workspace: Workspace,
     /// Plate pose around which the locked encoder values are chosen.
     pub nominal_pose: Pose,
+    /// The noise added to each bar's axis.
     pub noise: AxisNoise,
 }
 
@@ -148,28 +162,53 @@ impl Scenario {
 /// Why a scenario cannot be generated.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SynthError {
+    /// The camera placement cannot be built (the reason).
     #[error("camera placement: {0}")]
     Camera(String),
+    /// A pose (the nominal one, or a drawn one) has no inverse kinematics.
     #[error("nominal pose {pose:?} is not reachable: {reason}")]
-    NominalPose { pose: String, reason: String },
+    NominalPose {
+        /// The pose, as `Debug` prints it.
+        pose: String,
+        /// Why it is not reachable.
+        reason: String,
+    },
+    /// Too few feasible poses for a pose set within the workspace.
     #[error("set {set}: found only {found} of {wanted} feasible poses in the workspace after {tries} tries; widen the workspace or move the nominal pose")]
     PosesNotFound {
+        /// The set (`lock1`…`lock4`, `free`).
         set: String,
+        /// Poses found.
         found: usize,
+        /// Poses wanted.
         wanted: usize,
+        /// Poses drawn.
         tries: usize,
     },
+    /// A bar is behind the camera in a photo.
     #[error("{image}: leg {leg} side {side:+} is behind the camera; place the camera so that it sees every bar")]
-    BarBehindCamera { image: String, leg: usize, side: i8 },
+    BarBehindCamera {
+        /// The photo.
+        image: String,
+        /// The leg, 1-based.
+        leg: usize,
+        /// The bar's side, ±1.
+        side: i8,
+    },
 }
 
 /// A generated set: the photos' observations (as `axes.json` would hold them), the rows of
 /// `legs.csv`, and the true poses.
 #[derive(Clone, Debug)]
 pub struct SyntheticSet {
+    /// Each photo's bar axes with the scenario's noise (camera frame), as `axes.json` would
+    /// hold them.
     pub photos: Vec<Photo>,
+    /// The rows of `legs.csv`: image, encoder readings (m), pose set.
     pub rows: Vec<LegRow>,
+    /// The true plate pose of each photo.
     pub poses: Vec<Pose>,
+    /// The true camera placement.
     pub cam_from_base: Isometry3<f64>,
 }
 

@@ -25,8 +25,11 @@ const BACKGROUND: f64 = 110.0;
 /// Unit rays of every sub-pixel sample of a camera (camera frame), `None` outside the model's
 /// valid region.
 pub struct RayMap {
+    /// Image width (px).
     pub width: u32,
+    /// Image height (px).
     pub height: u32,
+    /// Samples per pixel along each axis (`s`).
     pub samples_per_axis: u32,
     rays: Vec<Option<Vector3<f64>>>,
 }
@@ -62,8 +65,11 @@ impl RayMap {
 /// A checkerboard to render.
 #[derive(Clone, Copy, Debug)]
 pub struct Board {
+    /// Inner corners along the board's x axis.
     pub cols: u32,
+    /// Inner corners along its y axis.
     pub rows: u32,
+    /// Side of one square (m).
     pub square: f64,
 }
 
@@ -219,7 +225,9 @@ mod tests {
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error("found only {found} of {wanted} board poses that keep the whole board inside the image; use a smaller board or a wider lens")]
 pub struct BoardPoseError {
+    /// Poses found.
     pub found: usize,
+    /// Poses wanted.
     pub wanted: usize,
 }
 

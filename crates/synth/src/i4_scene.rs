@@ -28,6 +28,7 @@ pub enum Background {
 /// Appearance of the scene beyond the mechanism's geometry.
 #[derive(Clone, Debug)]
 pub struct SceneStyle {
+    /// The floor under the robot.
     pub background: Background,
     /// Height of the floor, base frame (m, below the plate).
     pub floor_z: f64,
@@ -39,6 +40,7 @@ pub struct SceneStyle {
     pub plate_board: Option<(Board, Isometry3<f64>)>,
     /// Unit direction towards the light, base frame.
     pub to_light_in_base: Vector3<f64>,
+    /// Fraction of the light that is ambient (reaches every surface).
     pub ambient: f64,
     /// Grey level of a white surface facing the light.
     pub exposure: f64,
@@ -383,9 +385,10 @@ pub struct LimbTruth {
     /// (`normal·point > 0`): in undistorted normalized coordinates the limb is
     /// `normal·(x, y, 1) = 0`.
     pub normal: [f64; 3],
-    /// The limb's ends on the cylinder surface at the two sphere centres' cross-sections
-    /// (camera frame, m) and where they project (px; null outside the model).
+    /// The limb's end on the cylinder surface at the upper sphere centre's cross-section (m,
+    /// camera frame).
     pub start: [f64; 3],
+    /// Its end at the lower sphere centre's cross-section (m, camera frame).
     pub end: [f64; 3],
     /// Visible parts as fractions `[s0, s1]` of the way from `start` to `end` (not hidden by
     /// the joints, other objects, or the image border).
@@ -397,11 +400,15 @@ pub struct LimbTruth {
 /// The truth of one bar in one photo.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct BarTruth {
+    /// The leg, 1-based.
     pub leg: usize,
+    /// The bar's side, ±1.
     pub side: i8,
+    /// The bar's radius (m).
     pub radius: f64,
-    /// Axis direction (base → plate) and the axis point nearest the optical centre, camera frame.
+    /// Axis direction (base → plate), unit vector in the camera frame.
     pub u: [f64; 3],
+    /// The axis point nearest the optical centre (m, camera frame).
     pub point: [f64; 3],
     /// The two limbs, ordered by the sign of `(u × point)·normal`: first negative, then positive.
     pub limbs: [LimbTruth; 2],
@@ -412,13 +419,16 @@ pub struct BarTruth {
 /// The truth of one photo.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PhotoTruth {
+    /// The photo, relative to the dataset folder (`legs/0001.png`).
     pub image: String,
+    /// Its bars (a bar the camera is inside is left out).
     pub bars: Vec<BarTruth>,
 }
 
 /// The truth file beside a rendered dataset (`truth-limbs.json`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LimbsFile {
+    /// Every leg photo, in `legs.csv` order.
     pub photos: Vec<PhotoTruth>,
 }
 

@@ -5,6 +5,8 @@
 //! anisotropic the way a cylinder measurement is (depth and tilt towards the camera far worse
 //! than the lateral position and the direction in the image).
 
+#![warn(missing_docs)]
+
 pub mod axes;
 pub mod board;
 pub mod i4_scene;

@@ -24,13 +24,16 @@ use crate::board::{gaussian_blur, Board};
 
 /// Undistorted normalized coordinates of every pixel corner of a camera.
 pub struct RayGrid {
+    /// Image width (px).
     pub width: u32,
+    /// Image height (px).
     pub height: u32,
     /// `(width + 1) × (height + 1)` corners; corner `(i, k)` is pixel point `(i − ½, k − ½)`.
     corners: Vec<Option<Vector2<f64>>>,
 }
 
 impl RayGrid {
+    /// The grid of `camera`, every corner undistorted exactly.
     pub fn new(camera: &Camera) -> RayGrid {
         let (w, h) = (camera.width, camera.height);
         let corners = (0..=h)
@@ -72,23 +75,33 @@ impl RayGrid {
 pub enum Shape {
     /// Open cylinder between two points (the ends are meant to be covered by spheres).
     Cylinder {
+        /// Centre of one end (m).
         a: Point3<f64>,
+        /// Centre of the other end (m).
         b: Point3<f64>,
+        /// Radius (m).
         radius: f64,
     },
+    /// A sphere.
     Sphere {
+        /// Its centre (m).
         centre: Point3<f64>,
+        /// Its radius (m).
         radius: f64,
     },
     /// Box with half extents along its own axes; `cam_from_box` places it.
     Cuboid {
+        /// The box frame (centred, axes along its edges) in the camera frame.
         cam_from_box: Isometry3<f64>,
+        /// Half extents along the box's x, y, z (m).
         half: Vector3<f64>,
     },
     /// Rectangle `|x| ≤ half.0, |y| ≤ half.1` of the plane `z = 0` of `cam_from_plane`
     /// (infinite when `half` is `None`).
     Plane {
+        /// The plane's frame in the camera frame.
         cam_from_plane: Isometry3<f64>,
+        /// Half extents along the plane's x and y (m).
         half: Option<(f64, f64)>,
     },
 }
@@ -100,13 +113,24 @@ pub enum Surface {
     Matte(f64),
     /// A printed checkerboard (planes only): the board frame of `docs/dataset.md` is the plane's
     /// frame; dark and light albedos; outside the printed squares a light margin of one square.
-    Checker { board: Board, dark: f64, light: f64 },
+    Checker {
+        /// The printed board.
+        board: Board,
+        /// Albedo of the dark squares.
+        dark: f64,
+        /// Albedo of the light squares and the margin.
+        light: f64,
+    },
     /// Smooth value-noise texture (planes only): albedo `mean ± contrast`, feature size `scale`
     /// (m).
     Texture {
+        /// Mean albedo.
         mean: f64,
+        /// Largest departure from the mean albedo.
         contrast: f64,
+        /// Feature size (m, in the plane).
         scale: f64,
+        /// Seed of the noise lattice.
         seed: u64,
     },
 }
@@ -114,8 +138,11 @@ pub enum Surface {
 /// One object of the scene; `tag` names it for coverage truth (several objects may share one).
 #[derive(Clone, Debug)]
 pub struct Object {
+    /// Its geometry (camera frame).
     pub shape: Shape,
+    /// What it looks like.
     pub surface: Surface,
+    /// The name [`Scene::tag_along`] reports for it.
     pub tag: u32,
 }
 
@@ -132,9 +159,12 @@ pub struct Lighting {
     pub sky: f64,
 }
 
+/// What one photo sees: objects in the camera frame and their lighting.
 #[derive(Clone, Debug)]
 pub struct Scene {
+    /// The objects; a ray takes the nearest hit.
     pub objects: Vec<Object>,
+    /// The light and exposure.
     pub lighting: Lighting,
 }
 

@@ -33,12 +33,17 @@ pub struct Preset {
     /// How far `[camera_prior]` in `i4.toml` is from the true placement: position (m) and
     /// viewing direction (degrees).
     pub camera_prior_error: (f64, f64),
+    /// Blur, noise and anti-aliasing of every photo.
     pub imaging: Imaging,
+    /// The scene around the mechanism in the leg photos.
     pub style: SceneStyle,
+    /// The calibration board of the board photos.
     pub board: Board,
+    /// How many board photos.
     pub board_photos: usize,
     /// Board distances from the camera, m.
     pub board_distance: (f64, f64),
+    /// Largest tilt of a board photo's board about its x and y axes (degrees).
     pub board_tilt_deg: f64,
     /// Straightness line: start of `C_a` (base frame), direction, length (m) and points.
     pub straightness: Option<(Point3<f64>, Vector3<f64>, f64, usize)>,
@@ -95,36 +100,60 @@ impl Preset {
 /// Why a dataset cannot be made.
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateError {
+    /// The poses or the camera placement cannot be generated.
     #[error(transparent)]
     Poses(#[from] SynthError),
+    /// A leg photo would show no bar.
     #[error("{image}: the camera at {position:?} m (base frame) sees no bar of the robot at plate pose C_a = {c_a:?} m, δ = {delta} m; aim the camera at the legs")]
     NoBarVisible {
+        /// The photo.
         image: String,
+        /// The camera's position (m, base frame).
         position: [f64; 3],
+        /// The plate's `C_a` (m, base frame).
         c_a: [f64; 3],
+        /// The plate's slide `δ` (m).
         delta: f64,
     },
+    /// A point of the straightness line has no inverse kinematics.
     #[error("straightness point {index} (C_a = {c_a:?} m) is out of reach: {reason}; shorten or move the line")]
     StraightnessUnreachable {
+        /// The point, 1-based.
         index: usize,
+        /// Its `C_a` (m, base frame).
         c_a: [f64; 3],
+        /// Why it is out of reach.
         reason: String,
     },
+    /// The board photos' poses cannot be generated (the reason).
     #[error("board photos: {0}")]
     Boards(String),
+    /// The output folder holds files and replacing it was not asked for.
     #[error(
         "{path}: exists and is not empty; choose another folder or pass --force to replace it"
     )]
-    WouldOverwrite { path: PathBuf },
+    WouldOverwrite {
+        /// The output folder.
+        path: PathBuf,
+    },
+    /// A file or folder cannot be written.
     #[error("{path}: {message}")]
-    Write { path: PathBuf, message: String },
+    Write {
+        /// The file or folder.
+        path: PathBuf,
+        /// The system's error.
+        message: String,
+    },
 }
 
 /// What was written.
 #[derive(Clone, Debug)]
 pub struct Summary {
+    /// Leg photos written.
     pub leg_photos: usize,
+    /// Board photos written.
     pub board_photos: usize,
+    /// Size of the dataset folder (bytes).
     pub bytes: u64,
 }
 
