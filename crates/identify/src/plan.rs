@@ -26,7 +26,7 @@ pub struct LockGroup {
     pub photos: Vec<usize>,
 }
 
-/// The groups for step 1, and the warnings raised while forming them.
+/// The groups for step 1 ([`plan()`] returns the warnings raised while forming them beside it).
 #[derive(Clone, Debug)]
 pub struct Plan {
     /// Every actuator's locked groups, actuator 1 first.
