@@ -447,15 +447,9 @@ fn param_table(rows: &[ParamRow]) -> String {
 fn validation_lines(validation: &Validation) -> String {
     let mut text = String::new();
     if let Some(table) = &validation.displacements {
-        let parts: Vec<String> = table
-            .models
-            .iter()
-            .zip(&table.rms_m)
-            .map(|(m, r)| format!("{m} {:.3}", r * 1e3))
-            .collect();
         text.push_str(&format!(
             "plate displacement gaps, RMS mm: {} (the board's own noise: {:.3})\n",
-            parts.join(", "),
+            rms_mm(&table.models, &table.rms_m, 3),
             table.noise_rms_m * 1e3
         ));
         let against_truth: Vec<String> = ["four steps", "refined"]
@@ -474,17 +468,21 @@ fn validation_lines(validation: &Validation) -> String {
         }
     }
     if let Some(table) = &validation.lateral {
-        let parts: Vec<String> = table
-            .models
-            .iter()
-            .zip(&table.rms_m)
-            .map(|(m, r)| format!("{m} {:.4}", r * 1e3))
-            .collect();
         text.push_str(&format!(
             "  across the line of sight, RMS mm: {} (the board's own noise: {:.4})\n",
-            parts.join(", "),
+            rms_mm(&table.models, &table.rms_m, 4),
             table.noise_rms_m * 1e3
         ));
     }
     text
+}
+
+/// "model value, model value, …" with each RMS (m) in mm to `decimals` places.
+fn rms_mm(models: &[String], rms_m: &[f64], decimals: usize) -> String {
+    let parts: Vec<String> = models
+        .iter()
+        .zip(rms_m)
+        .map(|(m, r)| format!("{m} {:.decimals$}", r * 1e3))
+        .collect();
+    parts.join(", ")
 }
