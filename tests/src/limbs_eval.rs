@@ -7,7 +7,7 @@ use std::path::Path;
 use legcal_dataset::{legs_csv, BarObservation};
 use legcal_lens::Camera;
 use legcal_limbs::{PhotoMeasurement, SearchRange, Workspace};
-use legcal_model::Side;
+use legcal_model::Bar;
 use legcal_pipeline::{look, Inputs};
 use legcal_synth::i4_scene::{BarTruth, LimbsFile};
 use nalgebra::{Vector2, Vector3};
@@ -24,11 +24,11 @@ pub struct LimbReport {
     /// parallelogram's bars hidden behind the other shows one limb only).
     pub both_limbs_visible: usize,
     pub found_both_limbs_visible: usize,
-    /// The visible bars not found: photo, 1-based leg, side.
-    pub missed: Vec<(String, usize, Side)>,
-    /// Why the limb stage reported each bar it did not find (`evaluate` only): photo, 1-based
-    /// leg, side, reason.
-    pub reasons: Vec<(String, usize, Side, String)>,
+    /// The visible bars not found: photo, bar.
+    pub missed: Vec<(String, Bar)>,
+    /// Why the limb stage reported each bar it did not find (`evaluate` only): photo, bar,
+    /// reason.
+    pub reasons: Vec<(String, Bar, String)>,
     /// Found bars whose measured axis is nearer another bar's true axis than its own.
     pub wrong_associations: usize,
     /// Signed offsets (px) of the fitted limb lines from the analytic ones at the visible
@@ -263,12 +263,8 @@ pub fn evaluate(
             let measured = look::measure_photo(workspace, &path, camera, &prior, &row.q, range)
                 .and_then(|(grey, measured)| {
                     if std::env::var("LEGCAL_DEBUG").is_ok() {
-                        for (leg, side, why) in &measured.missing {
-                            eprintln!(
-                                "{}: leg {} side {side:?} missing: {why}",
-                                row.image,
-                                leg + 1
-                            );
+                        for (bar, why) in &measured.missing {
+                            eprintln!("{}: {bar} missing: {why}", row.image);
                         }
                     }
                     if let Ok(dir) = std::env::var("LEGCAL_OVERLAYS") {
@@ -294,8 +290,8 @@ pub fn evaluate(
     for (image, result) in results {
         let result = result.map_err(|e| format!("{image}: {e}"))?;
         let bars = result.bars.iter().map(|b| b.observation()).collect();
-        for (leg, side, why) in &result.missing {
-            reasons.push((image.clone(), leg + 1, *side, why.clone()));
+        for (bar, why) in &result.missing {
+            reasons.push((image.clone(), *bar, why.clone()));
         }
         measured.push((image, bars));
     }
@@ -349,11 +345,8 @@ fn compare(
             .find(|p| &p.image == image)
             .ok_or(format!("{image}: not in truth-limbs.json"))?;
         for bar_truth in &truth_photo.bars {
-            let side = Side::from_sign(bar_truth.side as i64).ok_or("bad side in truth")?;
             let visible = bar_truth.visible_fraction >= 0.3;
-            let found = bars
-                .iter()
-                .find(|b| b.leg + 1 == bar_truth.leg && b.side == side);
+            let found = bars.iter().find(|b| b.bar == bar_truth.bar);
             let both = bar_truth.limbs.iter().all(|l| visible_length(l) >= 0.3);
             if visible && both {
                 report.both_limbs_visible += 1;
@@ -364,12 +357,12 @@ fn compare(
                 if found.is_some() {
                     report.found_visible += 1;
                 } else {
-                    report.missed.push((image.clone(), bar_truth.leg, side));
+                    report.missed.push((image.clone(), bar_truth.bar));
                 }
                 if found.is_none() && std::env::var("LEGCAL_DEBUG").is_ok() {
                     eprintln!(
-                        "{image}: leg {} side {:+} not found, visible {:.2}",
-                        bar_truth.leg, bar_truth.side, bar_truth.visible_fraction
+                        "{image}: {} not found, visible {:.2}",
+                        bar_truth.bar, bar_truth.visible_fraction
                     );
                 }
             }
@@ -389,15 +382,12 @@ fn compare(
             let nearest_other = truth_photo
                 .bars
                 .iter()
-                .filter(|o| !(o.leg == bar_truth.leg && o.side == bar_truth.side))
+                .filter(|o| o.bar != bar_truth.bar)
                 .map(distance)
                 .fold(f64::INFINITY, f64::min);
             if nearest_other < own {
                 if std::env::var("LEGCAL_DEBUG").is_ok() {
-                    eprintln!(
-                        "{image}: leg {} side {:+} nearer another bar",
-                        bar_truth.leg, bar_truth.side
-                    );
+                    eprintln!("{image}: {} nearer another bar", bar_truth.bar);
                 }
                 report.wrong_associations += 1;
                 continue;
@@ -415,9 +405,8 @@ fn compare(
                     let offsets = limb_offsets(camera, fitted, limb_truth);
                     if std::env::var("LEGCAL_DEBUG").is_ok() {
                         eprintln!(
-                            "{image} leg {} side {:+} limb: mean offset {:+.3} px ({} pts), visible {:.2}",
-                            bar_truth.leg,
-                            bar_truth.side,
+                            "{image} {} limb: mean offset {:+.3} px ({} pts), visible {:.2}",
+                            bar_truth.bar,
                             mean(&offsets),
                             offsets.len(),
                             bar_truth.visible_fraction
@@ -429,9 +418,8 @@ fn compare(
             let (lateral, direction, depth, tilt) = axis_errors(bar_truth, &u, &point);
             if std::env::var("LEGCAL_DEBUG").is_ok() && lateral.abs() > 0.1e-3 {
                 eprintln!(
-                    "{image}: leg {} side {:+} lateral error {:.3} mm, visible {:.2}",
-                    bar_truth.leg,
-                    bar_truth.side,
+                    "{image}: {} lateral error {:.3} mm, visible {:.2}",
+                    bar_truth.bar,
                     lateral * 1e3,
                     bar_truth.visible_fraction
                 );
@@ -465,9 +453,8 @@ fn compare(
             if std::env::var("LEGCAL_DEBUG").is_ok() && m2 > 13.28 {
                 let sd = |k: usize| cov4[(k, k)].max(0.0).sqrt();
                 eprintln!(
-                    "{image}: leg {} side {:+} outside 3σ (χ² {m2:.1}): lateral {:+.1}σ, direction {:+.1}σ, depth {:+.1}σ, tilt {:+.1}σ",
-                    bar_truth.leg,
-                    bar_truth.side,
+                    "{image}: {} outside 3σ (χ² {m2:.1}): lateral {:+.1}σ, direction {:+.1}σ, depth {:+.1}σ, tilt {:+.1}σ",
+                    bar_truth.bar,
                     lateral / sd(0),
                     direction / sd(1),
                     depth / sd(2),

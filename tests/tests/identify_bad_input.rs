@@ -25,7 +25,7 @@ fn a_leg_missing_in_some_photos_is_a_warning_naming_photo_and_leg() {
         .filter(|p| p.set == PoseSet::Free)
         .take(2)
     {
-        photo.bars.retain(|b| b.leg != 2);
+        photo.bars.retain(|b| b.bar.leg != 2);
     }
     let lock1 = set
         .photos
@@ -34,7 +34,7 @@ fn a_leg_missing_in_some_photos_is_a_warning_naming_photo_and_leg() {
         .unwrap();
     lock1
         .bars
-        .retain(|b| !(b.leg == 0 && b.side == Side::Minus));
+        .retain(|b| !(b.bar.leg == 0 && b.bar.side == Side::Minus));
     let lock1_image = lock1.image.clone();
     let (estimate, warnings) = four_step(&set.photos).unwrap();
     assert_eq!(warnings.len(), 3, "{warnings:#?}");
@@ -151,7 +151,9 @@ fn a_side_seen_once_in_a_group_is_an_error_naming_the_photos() {
     for photo in set.photos.iter_mut().filter(|p| p.set == PoseSet::Lock(3)) {
         count += 1;
         if count > 1 {
-            photo.bars.retain(|b| !(b.leg == 3 && b.side == Side::Plus));
+            photo
+                .bars
+                .retain(|b| !(b.bar.leg == 3 && b.bar.side == Side::Plus));
         }
     }
     let message = four_step(&set.photos).unwrap_err().to_string();

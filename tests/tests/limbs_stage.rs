@@ -98,30 +98,31 @@ fn bars_one_behind_the_other_are_reported_missing_and_why() {
     let report = rendered_and_evaluated(&small_preset(2), 41);
     assert_eq!(report.wrong_associations, 0);
     assert!(!report.missed.is_empty(), "the render has overlapping legs");
-    for (image, leg, side) in &report.missed {
+    for (image, bar) in &report.missed {
         let why = report
             .reasons
             .iter()
-            .find(|(i, l, s, _)| i == image && l == leg && s == side)
-            .map(|r| r.3.as_str());
+            .find(|(i, b, _)| i == image && b == bar)
+            .map(|r| r.2.as_str());
         assert!(
             why.is_some_and(|w| w.contains("overlaps the other bar of its leg")),
-            "{image} leg {leg} side {side:?}: {why:?}"
+            "{image} {bar}: {why:?}"
         );
     }
     // Of each such pair, one is said to be in front and the other behind.
-    for (image, leg, _) in &report.missed {
+    for (image, bar) in &report.missed {
         let said = |words: &str| {
             report
                 .reasons
                 .iter()
-                .filter(|(i, l, _, why)| i == image && l == leg && why.contains(words))
+                .filter(|(i, b, why)| i == image && b.leg == bar.leg && why.contains(words))
                 .count()
         };
         assert_eq!(
             (said("this bar in front"), said("this bar behind")),
             (1, 1),
-            "{image} leg {leg}"
+            "{image} leg {}",
+            bar.leg_number()
         );
     }
 }

@@ -20,7 +20,7 @@
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
-use legcal_model::{Line3, Side};
+use legcal_model::{Bar, Line3, Side};
 use nalgebra::{Matrix3, Matrix6, Point3, Vector2, Vector3};
 use serde::{Deserialize, Deserializer, Serialize};
 
@@ -109,9 +109,8 @@ pub struct Photo {
 /// A checked bar observation in the camera frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BarObservation {
-    /// 0-based leg index (leg 1 is 0).
-    pub leg: usize,
-    pub side: Side,
+    /// Which bar.
+    pub bar: Bar,
     /// Unit direction from base to plate, and the axis point nearest the optical centre.
     pub axis_in_cam: Line3,
     /// Covariance of `(u, point)`, m² and unit².
@@ -125,7 +124,7 @@ pub struct BarObservation {
 impl Photo {
     /// The observation of one bar, if it was seen.
     pub fn bar(&self, leg: usize, side: Side) -> Option<&BarObservation> {
-        self.bars.iter().find(|b| b.leg == leg && b.side == side)
+        self.bars.iter().find(|b| b.bar == Bar::new(leg, side))
     }
 }
 
@@ -329,7 +328,7 @@ impl AxesFile {
                 let name = format!("leg {} side {:+}", bar.leg, bar.side);
                 if bars
                     .iter()
-                    .any(|b: &BarObservation| b.leg == leg && b.side == side)
+                    .any(|b: &BarObservation| b.bar == Bar::new(leg, side))
                 {
                     return Err(bad(format!("{name} is given twice")));
                 }
@@ -361,8 +360,7 @@ impl AxesFile {
                     }
                 };
                 bars.push(BarObservation {
-                    leg,
-                    side,
+                    bar: Bar::new(leg, side),
                     axis_in_cam,
                     cov: bar.cov.map(|c| Matrix6::from_fn(|r, k| c[r][k])),
                     edge_rms_px: bar.edge_rms_px,
@@ -407,8 +405,8 @@ impl AxesFile {
                         .bars
                         .iter()
                         .map(|b| BarRecord {
-                            leg: b.leg as i64 + 1,
-                            side: b.side.sign() as i64,
+                            leg: b.bar.leg_number() as i64,
+                            side: i64::from(b.bar.side.signum()),
                             u: b.axis_in_cam.dir.into(),
                             point: b.axis_in_cam.point.coords.into(),
                             cov: b.cov.map(|c| {
@@ -465,8 +463,8 @@ mod tests {
     fn reads_the_dataset_example_and_round_trips() {
         let (photos, warnings) = check_str(ONE_PHOTO, None).unwrap();
         assert!(warnings.is_empty(), "{warnings:?}");
-        assert_eq!(photos[0].bars[0].leg, 0);
-        assert_eq!(photos[0].bars[0].side, Side::Plus);
+        assert_eq!(photos[0].bars[0].bar.leg, 0);
+        assert_eq!(photos[0].bars[0].bar.side, Side::Plus);
         let again = AxesFile::from_photos(&photos, None).to_json();
         let (back, _) = check_str(&again, None).unwrap();
         assert_eq!(back, photos);

@@ -22,7 +22,7 @@ pub mod uncertainty;
 
 use legcal_dataset::{Photo, Warning};
 use legcal_model::frames::cam_from_base_from_axes;
-use legcal_model::Params;
+use legcal_model::{Params, Side};
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 
@@ -63,28 +63,28 @@ pub enum IdentifyError {
         positions: usize,
     },
     /// A bar of the locked leg is seen in fewer than 2 photos of its lock group.
-    #[error("actuator {actuator} locked at q{actuator} = {q_locked:.6} m: leg {actuator}'s side {side:+} bar is seen in {seen} of its photos ({}), step 1 needs at least 2", images.join(", "))]
+    #[error("actuator {actuator} locked at q{actuator} = {q_locked:.6} m: leg {actuator}'s side {side} bar is seen in {seen} of its photos ({}), step 1 needs at least 2", images.join(", "))]
     TooFewBarsInGroup {
         /// The actuator (and leg), 1-based.
         actuator: usize,
         /// The group's locked encoder reading (m).
         q_locked: f64,
-        /// The bar's side, ±1.
-        side: i8,
+        /// The bar's side.
+        side: Side,
         /// In how many of the group's photos the bar is seen.
         seen: usize,
         /// The group's photos.
         images: Vec<String>,
     },
     /// A lock group's bar axes are nearly parallel: they determine no joint centre.
-    #[error("actuator {actuator} locked at q{actuator} = {q_locked:.6} m: the side {side:+} bar axes are (nearly) parallel, so they pin down no joint centre; move the plate further between these photos ({})", images.join(", "))]
+    #[error("actuator {actuator} locked at q{actuator} = {q_locked:.6} m: the side {side} bar axes are (nearly) parallel, so they pin down no joint centre; move the plate further between these photos ({})", images.join(", "))]
     DegenerateLockGroup {
         /// The actuator (and leg), 1-based.
         actuator: usize,
         /// The group's locked encoder reading (m).
         q_locked: f64,
-        /// The bar's side, ±1.
-        side: i8,
+        /// The bar's side.
+        side: Side,
         /// The group's photos.
         images: Vec<String>,
     },

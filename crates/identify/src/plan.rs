@@ -180,7 +180,7 @@ pub fn plan(photos: &[Photo]) -> Result<(Plan, Vec<Warning>), IdentifyError> {
                     return Err(IdentifyError::TooFewBarsInGroup {
                         actuator: actuator + 1,
                         q_locked: group.q_locked,
-                        side: side.sign() as i8,
+                        side,
                         seen: seen.len(),
                         images: group
                             .photos

@@ -31,8 +31,8 @@ pub const MAX_STEP1_CONDITION: f64 = 1e8;
 /// The fit of one sphere centre to the axes through it.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct CentreFit {
-    /// The bar's side, ±1.
-    pub side: i8,
+    /// The bar's side (±1 in the file).
+    pub side: Side,
     /// Axes fitted (one per photo of the group that sees the bar).
     pub lines: usize,
     /// RMS distance from the fitted centre to the axes (m).
@@ -138,7 +138,7 @@ pub fn step1(photos: &[Photo], groups: &[LockGroup]) -> Result<Step1, IdentifyEr
                     IdentifyError::DegenerateLockGroup {
                         actuator: leg + 1,
                         q_locked: group.q_locked,
-                        side: side.sign() as i8,
+                        side,
                         images: group
                             .photos
                             .iter()
@@ -148,7 +148,7 @@ pub fn step1(photos: &[Photo], groups: &[LockGroup]) -> Result<Step1, IdentifyEr
                 })?;
             side_points.push(point);
             sides.push(CentreFit {
-                side: side.sign() as i8,
+                side,
                 lines: lines.len(),
                 rms_distance_m: rms,
                 worst_distance_m: worst,

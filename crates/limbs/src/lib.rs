@@ -18,7 +18,7 @@ mod robust;
 pub mod search;
 
 use legcal_lens::Camera;
-use legcal_model::{Joints, Side};
+use legcal_model::{Bar, Joints, Side};
 use nalgebra::{Matrix6, Vector3};
 
 use crate::fine::LimbLine;
@@ -80,8 +80,7 @@ impl BarMeasurement {
     /// The bar as `axes.json` holds it: axis, covariance, edge figures and both limb lines.
     pub fn observation(&self) -> legcal_dataset::BarObservation {
         legcal_dataset::BarObservation {
-            leg: self.leg,
-            side: self.side,
+            bar: Bar::new(self.leg, self.side),
             axis_in_cam: legcal_model::Line3 {
                 point: nalgebra::Point3::from(self.point),
                 dir: self.u,
@@ -111,7 +110,7 @@ pub struct PhotoMeasurement {
     /// both bars of an edge-on leg where predicted.
     pub located: Vec<Vec<Station>>,
     /// Bars not found: 0-based leg, side and the reason.
-    pub missing: Vec<(usize, Side, String)>,
+    pub missing: Vec<(Bar, String)>,
 }
 
 /// The buffers one photo's measurement works in, kept for the next photo (one per thread:

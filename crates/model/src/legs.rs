@@ -4,6 +4,8 @@
 //! half-length, the upper sphere centres are `A_j ± w_j e_j`, the lower ones `B_j ± w_j e_j`; both
 //! bars are parallel to `u_j = (B_j − A_j)/L`. Side `+1` is the bar through `A_j + w_j e_j`.
 
+use std::fmt;
+
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -11,7 +13,8 @@ use crate::kinematics::{joints_a, joints_b, Joints, Pose};
 use crate::{Line3, Params};
 
 /// Which bar of a parallelogram: through `A_j + w_j e_j` (`Plus`) or `A_j − w_j e_j` (`Minus`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+/// Written `+1` / `-1` in files (serde) and messages (`Display`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Side {
     /// The bar through `A_j + w_j e_j` (the dataset's `+1`).
     Plus,
@@ -31,6 +34,14 @@ impl Side {
         }
     }
 
+    /// `+1` or `−1`, as files write it.
+    pub fn signum(self) -> i8 {
+        match self {
+            Side::Plus => 1,
+            Side::Minus => -1,
+        }
+    }
+
     /// From the dataset's `side` value (`+1` or `−1`).
     pub fn from_sign(sign: i64) -> Option<Side> {
         match sign {
@@ -46,6 +57,85 @@ impl Side {
             Side::Plus => 0,
             Side::Minus => 1,
         }
+    }
+}
+
+impl fmt::Display for Side {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{:+}", self.signum())
+    }
+}
+
+impl Serialize for Side {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_i8(self.signum())
+    }
+}
+
+impl<'de> Deserialize<'de> for Side {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Side, D::Error> {
+        let sign = i64::deserialize(deserializer)?;
+        Side::from_sign(sign)
+            .ok_or_else(|| serde::de::Error::custom(format!("side {sign}: a side is +1 or -1")))
+    }
+}
+
+/// One bar of the mechanism: its leg and its side. The one leg/side value of every stage; the
+/// leg is 0-based here (an index into the four legs) and 1-based in files (`{"leg": 1,
+/// "side": -1}`) and messages (`leg 1 side -1`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Bar {
+    /// The leg, 0..4.
+    pub leg: usize,
+    /// The side.
+    pub side: Side,
+}
+
+impl Bar {
+    /// The bar of leg `leg` (0-based) on `side`.
+    pub fn new(leg: usize, side: Side) -> Bar {
+        Bar { leg, side }
+    }
+
+    /// The leg's number as files and messages give it (1..=4).
+    pub fn leg_number(self) -> usize {
+        self.leg + 1
+    }
+}
+
+impl fmt::Display for Bar {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "leg {} side {}", self.leg_number(), self.side)
+    }
+}
+
+/// How files write a bar.
+#[derive(Serialize, Deserialize)]
+struct BarRecord {
+    leg: usize,
+    side: Side,
+}
+
+impl Serialize for Bar {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        BarRecord {
+            leg: self.leg_number(),
+            side: self.side,
+        }
+        .serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for Bar {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Bar, D::Error> {
+        let record = BarRecord::deserialize(deserializer)?;
+        if !(1..=4).contains(&record.leg) {
+            return Err(serde::de::Error::custom(format!(
+                "leg {}: legs are numbered 1 to 4",
+                record.leg
+            )));
+        }
+        Ok(Bar::new(record.leg - 1, record.side))
     }
 }
 

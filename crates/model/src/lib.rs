@@ -25,5 +25,5 @@ mod params;
 
 pub use frames::{cam_from_base_look_at, Line3};
 pub use kinematics::{direct, inverse, Joints, KinematicsError, Pose};
-pub use legs::{bar_axis, leg_directions, limb_plane_normals, LegGeometry, Side};
+pub use legs::{bar_axis, leg_directions, limb_plane_normals, Bar, LegGeometry, Side};
 pub use params::{ParamError, Params, PARAM_NAMES};

@@ -180,14 +180,7 @@ fn measure_row(
     let mut warnings: Vec<String> = measured
         .missing
         .iter()
-        .map(|(leg, side, why)| {
-            format!(
-                "{}: leg {} side {:+} not found: {why}",
-                row.image,
-                leg + 1,
-                side.sign() as i8
-            )
-        })
+        .map(|(bar, why)| format!("{}: {bar} not found: {why}", row.image))
         .collect();
     if let Some((dir, extension)) = overlays {
         let overlay =
@@ -221,7 +214,10 @@ pub fn overlay_name(image: &str, extension: &str) -> String {
 /// Every leg must be seen in some photo, else its parameters are unknown.
 pub fn check_every_leg_seen(photos: &[Photo], dataset: &Path) -> Result<(), PipelineError> {
     for leg in 0..4 {
-        if !photos.iter().any(|p| p.bars.iter().any(|b| b.leg == leg)) {
+        if !photos
+            .iter()
+            .any(|p| p.bars.iter().any(|b| b.bar.leg == leg))
+        {
             return Err(PipelineError::LegNotSeen {
                 leg: leg + 1,
                 dataset: dataset.to_path_buf(),

@@ -365,8 +365,8 @@ fn downweighted(refined: &Refined) -> Vec<String> {
                 "left out".to_string()
             };
             format!(
-                "{} leg {} side {:+} limb {} ({:.1}σ, {what})",
-                l.image, l.leg, l.side, l.limb, l.normalized
+                "{} {} limb {} ({:.1}σ, {what})",
+                l.image, l.bar, l.limb, l.normalized
             )
         })
         .collect()

@@ -33,7 +33,7 @@ use std::collections::BTreeMap;
 
 use legcal_dataset::{LimbObservation, Photo};
 use legcal_lsq::{numeric_jacobian, solve, Options as SolverOptions, Report};
-use legcal_model::{bar_axis, direct, limb_plane_normals, LegGeometry, Params, Side};
+use legcal_model::{bar_axis, direct, limb_plane_normals, Bar, LegGeometry, Params, Side};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix2, Translation3, UnitQuaternion};
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
@@ -222,9 +222,10 @@ pub struct Unknown {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LimbResidual {
     pub image: String,
-    /// 1-based leg, side ±1, limb 1 or 2 (the order of `axes.json`).
-    pub leg: usize,
-    pub side: i8,
+    /// The bar (`leg` 1-based and `side` ±1 in the file).
+    #[serde(flatten)]
+    pub bar: Bar,
+    /// Limb 1 or 2 (the order of `axes.json`).
     pub limb: usize,
     /// Signed distances of the measured end points from the predicted line (px, positive
     /// towards the bar).
@@ -348,13 +349,13 @@ impl Problem<'_> {
                 &self.options.legs,
                 &photo.q,
                 &pose,
-                bar.leg,
-                bar.side,
+                bar.bar.leg,
+                bar.bar.side,
             )
             .transformed(&cam_from_base);
             let normals = limb_plane_normals(&axis.point, &axis.dir, radius)?;
             out.insert(
-                (bar.leg, bar.side),
+                (bar.bar.leg, bar.bar.side),
                 normals.map(|n| {
                     let mut m = Vector3::new(n.x, n.y, n.z * (1.0 + kappa) - n.x * dx - n.y * dy);
                     let scale = (m.x * m.x + m.y * m.y).sqrt();
@@ -615,7 +616,9 @@ fn photo_measurements(
 ) -> Vec<Measurement> {
     let mut out = Vec::new();
     for bar in &photo.bars {
-        let (Some(limbs), Some(normals)) = (&bar.limbs, predicted.get(&(bar.leg, bar.side))) else {
+        let (Some(limbs), Some(normals)) =
+            (&bar.limbs, predicted.get(&(bar.bar.leg, bar.bar.side)))
+        else {
             continue;
         };
         for (k, limb) in limbs.iter().enumerate() {
@@ -635,8 +638,8 @@ fn photo_measurements(
             };
             out.push(Measurement {
                 photo: p,
-                leg: bar.leg,
-                side: bar.side,
+                leg: bar.bar.leg,
+                side: bar.bar.side,
                 limb: k,
                 predicted_index,
                 ends,
@@ -914,8 +917,7 @@ fn limb_residuals(
         .zip(norms.iter().zip(weights))
         .map(|((m, d), (rho, w))| LimbResidual {
             image: photos[m.photo].image.clone(),
-            leg: m.leg + 1,
-            side: m.side.sign() as i8,
+            bar: Bar::new(m.leg, m.side),
             limb: m.limb + 1,
             ends_px: *d,
             normalized: *rho,

@@ -21,7 +21,7 @@
 use legcal_dataset::{BarObservation, LegRow, Photo, PoseSet};
 use legcal_model::kinematics::{inverse, WORKING_MODE};
 use legcal_model::{
-    bar_axis, cam_from_base_look_at, leg_directions, LegGeometry, Params, Pose, Side,
+    bar_axis, cam_from_base_look_at, leg_directions, Bar, LegGeometry, Params, Pose, Side,
 };
 use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Vector6};
 use rand::{Rng, SeedableRng};
@@ -186,14 +186,12 @@ pub enum SynthError {
         tries: usize,
     },
     /// A bar is behind the camera in a photo.
-    #[error("{image}: leg {leg} side {side:+} is behind the camera; place the camera so that it sees every bar")]
+    #[error("{image}: {bar} is behind the camera; place the camera so that it sees every bar")]
     BarBehindCamera {
         /// The photo.
         image: String,
-        /// The leg, 1-based.
-        leg: usize,
-        /// The bar's side, ±1.
-        side: i8,
+        /// The bar.
+        bar: Bar,
     },
 }
 
@@ -297,8 +295,7 @@ pub fn generate(scenario: &Scenario, seed: u64) -> Result<SyntheticSet, SynthErr
                 if upper.z <= 0.0 || lower.z <= 0.0 {
                     return Err(SynthError::BarBehindCamera {
                         image,
-                        leg: leg + 1,
-                        side: side.sign() as i8,
+                        bar: Bar::new(leg, side),
                     });
                 }
                 bars.push(observe(&axis_in_cam, &scenario.noise, &mut rng, leg, side));
@@ -443,8 +440,7 @@ fn observe(
         acc + sigma * sigma * c * c.transpose()
     });
     BarObservation {
-        leg,
-        side,
+        bar: Bar::new(leg, side),
         axis_in_cam: legcal_model::Line3 {
             point,
             dir: u_noisy,
@@ -473,8 +469,8 @@ mod tests {
                     &scenario.legs,
                     &photo.q,
                     pose,
-                    bar.leg,
-                    bar.side,
+                    bar.bar.leg,
+                    bar.bar.side,
                 )
                 .transformed(&set.cam_from_base);
                 assert!(truth.distance_to(&bar.axis_in_cam.point) < 1e-12);
@@ -503,7 +499,7 @@ mod tests {
                 .map(|p| {
                     p.bars
                         .iter()
-                        .find(|b| b.leg == actuator)
+                        .find(|b| b.bar.leg == actuator)
                         .unwrap()
                         .axis_in_cam
                         .dir

@@ -7,7 +7,7 @@
 
 use legcal_lens::Camera;
 use legcal_model::kinematics::{joints_a, joints_b};
-use legcal_model::{bar_axis, limb_plane_normals, Joints, LegGeometry, Params, Pose, Side};
+use legcal_model::{bar_axis, limb_plane_normals, Bar, Joints, LegGeometry, Params, Pose, Side};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -400,10 +400,9 @@ pub struct LimbTruth {
 /// The truth of one bar in one photo.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct BarTruth {
-    /// The leg, 1-based.
-    pub leg: usize,
-    /// The bar's side, ±1.
-    pub side: i8,
+    /// The bar (`leg` 1-based and `side` ±1 in the file).
+    #[serde(flatten)]
+    pub bar: Bar,
     /// The bar's radius (m).
     pub radius: f64,
     /// Axis direction (base → plate), unit vector in the camera frame.
@@ -538,8 +537,7 @@ fn bar_truth(
         .sum::<f64>()
         / 2.0;
     Some(BarTruth {
-        leg: leg + 1,
-        side: side.sign() as i8,
+        bar: Bar::new(leg, side),
         radius: r,
         u: (*u).into(),
         point: x0.coords.into(),

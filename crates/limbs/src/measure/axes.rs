@@ -1,7 +1,7 @@
 //! The bars' axes from their limb lines, parallelogram by parallelogram, each checked
 //! against the prior.
 
-use legcal_model::Side;
+use legcal_model::{Bar, Side};
 
 use crate::axis::{self, Axis};
 use crate::fine::LimbLine;
@@ -71,12 +71,12 @@ fn parallelogram(
         let (Some((axis, covariance)), Some(limbs)) = (results[k], lines[b].clone()) else {
             if lines[b].is_some() {
                 out.missing
-                    .push((leg, side, "the limb planes are parallel".into()));
+                    .push((Bar::new(leg, side), "the limb planes are parallel".into()));
             }
             continue;
         };
         if let Err(reason) = check_against_prior(&predicted[b], &axis, prior) {
-            out.missing.push((leg, side, reason));
+            out.missing.push((Bar::new(leg, side), reason));
             continue;
         }
         out.bars.push(BarMeasurement {

@@ -1,7 +1,7 @@
 //! The two limb lines of each bar, from its held fits' limb points.
 
 use legcal_lens::Camera;
-use legcal_model::Side;
+use legcal_model::Bar;
 use nalgebra::{Vector2, Vector3};
 
 use crate::fine::{fit_limb_line, LimbLine, LimbPair};
@@ -45,12 +45,12 @@ pub(super) fn limb_lines(
     predicted: &[BarPrediction],
     held: Vec<Result<HeldBar, String>>,
     clear_counts: &[usize],
-    missing: &mut Vec<(usize, Side, String)>,
+    missing: &mut Vec<(Bar, String)>,
 ) -> Vec<Option<[LimbLine; 2]>> {
     held.into_iter()
         .enumerate()
         .map(|(b, bar)| {
-            let reason = |text: String| (predicted[b].leg, predicted[b].side, text);
+            let reason = |text: String| (Bar::new(predicted[b].leg, predicted[b].side), text);
             let result = match bar {
                 Err(text) => Err(Some(text)),
                 Ok(HeldBar { pairs, .. }) if pairs.len() < MIN_STATIONS => Err(Some(format!(
