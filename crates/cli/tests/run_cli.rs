@@ -72,6 +72,38 @@ fn the_sample_is_calibrated_within_a_tenth_of_a_millimetre() {
     }
     assert!(out.join("overlays/legs_0001.jpg").is_file());
 
+    // i4-params.json reads back as the pipeline's typed record.
+    let record: legcal_pipeline::record::RunParamsFile =
+        serde_json::from_str(&std::fs::read_to_string(out.join("i4-params.json")).unwrap())
+            .unwrap();
+    let refinement = record.residuals.refinement.expect("a refinement record");
+    assert_eq!(refinement.intrinsics, "prior");
+    assert_eq!(refinement.unknowns[0].name, "H");
+
+    // `legcal legs` with the run's camera writes the run's axes.json (the two commands once
+    // scaled the covariances from differently treated refinements).
+    let legs_axes = dir.path().join("legs-axes.json");
+    let camera = out.join("camera.json");
+    let legs = legcal(&[
+        "legs",
+        sample,
+        "--camera",
+        camera.to_str().unwrap(),
+        "--out",
+        legs_axes.to_str().unwrap(),
+    ]);
+    assert_eq!(legs.status.code(), Some(0), "{}", text(&legs.stderr));
+    let without_tool = |path: &std::path::Path| {
+        let mut value: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        value.as_object_mut().unwrap().remove("tool");
+        value
+    };
+    assert!(
+        without_tool(&legs_axes) == without_tool(&out.join("axes.json")),
+        "legcal legs and legcal run wrote different axes.json from the same photos and camera"
+    );
+
     // Again without --force: refused before any work, naming the file.
     let again = legcal(&["run", sample, "--out", out_str]);
     let message = text(&again.stderr);

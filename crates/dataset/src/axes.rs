@@ -128,8 +128,9 @@ impl Photo {
     }
 }
 
-/// Numbers that may be `null`, read as NaN (the parser below turns `NaN`/`Infinity` into null).
-fn lenient_number<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+/// Numbers that may be `null`, read as NaN: serde_json writes a NaN or an infinity as `null`,
+/// so a file that holds one reads back (`#[serde(deserialize_with = "...")]`).
+pub fn lenient_number<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
     Ok(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN))
 }
 

@@ -251,6 +251,26 @@ mod tests {
     use crate::kinematics::inverse;
 
     #[test]
+    fn a_bar_is_one_based_with_a_signed_side_in_files_and_messages() {
+        let bar = Bar::new(0, Side::Minus);
+        assert_eq!(bar.to_string(), "leg 1 side -1");
+        assert_eq!(Side::Plus.to_string(), "+1");
+        let json = serde_json::to_string(&bar).unwrap();
+        assert_eq!(json, r#"{"leg":1,"side":-1}"#);
+        assert_eq!(serde_json::from_str::<Bar>(&json).unwrap(), bar);
+        for bad in [
+            r#"{"leg":0,"side":1}"#,
+            r#"{"leg":5,"side":1}"#,
+            r#"{"leg":2,"side":0}"#,
+        ] {
+            assert!(
+                serde_json::from_str::<Bar>(bad).is_err(),
+                "{bad} was accepted"
+            );
+        }
+    }
+
+    #[test]
     fn invariants_hold_at_a_regular_pose() {
         let params = Params::PAPER_IDENTIFIED;
         let pose = Pose {

@@ -210,9 +210,12 @@ pub struct Start {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Unknown {
     pub name: String,
+    #[serde(deserialize_with = "legcal_dataset::axes::lenient_number")]
     pub value: f64,
+    #[serde(deserialize_with = "legcal_dataset::axes::lenient_number")]
     pub std: f64,
-    /// Bound with every nuisance unknown estimated.
+    /// Bound with every nuisance unknown estimated (NaN, `null` in files, where none).
+    #[serde(deserialize_with = "legcal_dataset::axes::lenient_number")]
     pub crb: f64,
     /// Bound with the nuisance unknowns held at their estimates (kinematics and pose only).
     pub crb_nuisance_held: Option<f64>,
