@@ -3,12 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use legcal_camera::BoardSpec;
 use legcal_dataset::output::{check_writable, write_file};
 use legcal_dataset::I4Config;
 use legcal_pipeline::camera;
 
+use crate::transaction::Transaction;
 use crate::{overwrite_of, Outcome, Progress};
 
 #[derive(clap::Args, Debug)]
@@ -85,16 +86,14 @@ pub fn run_command(args: &Args) -> Result<Outcome> {
     check_writable(&args.out, overwrite)?;
     check_writable(&yaml_path, overwrite)?;
     let board = board_of(args)?;
+    let transaction = Transaction::files(&[args.out.clone(), yaml_path.clone()])?;
     let stage = camera::calibrate(&args.folder, &board, args.rational, &Progress::new())?;
     let file = &stage.file;
-    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("cannot create {}", parent.display()))?;
-    }
-    write_file(&args.out, &file.to_json(), overwrite)?;
+    write_file(&transaction.staged(&args.out), &file.to_json(), overwrite)?;
     if let Some(calibration) = &stage.calibration {
-        legcal_camera::yaml::write_opencv_yaml(&yaml_path, calibration)?;
+        legcal_camera::yaml::write_opencv_yaml(&transaction.staged(&yaml_path), calibration)?;
     }
+    transaction.commit()?;
     for skipped in &file.skipped {
         eprintln!("warning: {}: {}", skipped.image, skipped.reason);
     }

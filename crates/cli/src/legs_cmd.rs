@@ -10,6 +10,7 @@ use legcal_dataset::{AxesFile, ToolStamp};
 use legcal_pipeline::look::{self, scale_covariances};
 use legcal_pipeline::{camera, Inputs, IntrinsicsMode, Refiner, Stages};
 
+use crate::transaction::Transaction;
 use crate::{overwrite_of, Outcome, Progress};
 
 #[derive(clap::Args, Debug)]
@@ -33,12 +34,17 @@ pub struct Args {
     /// Overwrite existing outputs.
     #[arg(long)]
     force: bool,
+    /// Read photos that legs.csv names outside the dataset folder (absolute, or with `..`).
+    #[arg(long)]
+    allow_outside_dataset: bool,
 }
 
 pub fn run(args: &Args) -> Result<Outcome> {
     let overwrite = overwrite_of(args.force);
     check_writable(&args.out, overwrite)?;
     let inputs = Inputs::load(&args.dataset)?;
+    inputs.check_photo_paths(args.allow_outside_dataset)?;
+    let transaction = Transaction::files(std::slice::from_ref(&args.out))?;
     let camera = camera::load(&args.camera)?;
     let overlays = args.overlays.as_deref().map(|dir| (dir, "png"));
     let prior = look::prior_of(&inputs)?;
@@ -51,6 +57,12 @@ pub fn run(args: &Args) -> Result<Outcome> {
         overlays,
         &progress,
     )?;
+    if let Err(e) = measured.require_bars(&inputs.dataset, inputs.rows.len()) {
+        for warning in &measured.warnings {
+            eprintln!("warning: {warning}");
+        }
+        return Err(e.into());
+    }
     // Refine the camera pose (with the kinematics) from what was found, predict again and look
     // again where the first look missed bars or found outliers.
     let identified = look::identify_and_look_again(
@@ -84,7 +96,8 @@ pub fn run(args: &Args) -> Result<Outcome> {
         eprintln!("warning: {warning}");
     }
     let file = AxesFile::from_photos(&measured.photos, Some(ToolStamp::of_this_process()));
-    write_file(&args.out, &file.to_json(), overwrite)?;
+    write_file(&transaction.staged(&args.out), &file.to_json(), overwrite)?;
+    transaction.commit()?;
     println!(
         "{} bars in {} of {} photos written to {}",
         measured.bars_found,

@@ -9,6 +9,7 @@ mod legs_cmd;
 mod run_cmd;
 mod simulate_cmd;
 mod synth_cmd;
+mod transaction;
 
 use std::process::ExitCode;
 use std::sync::Mutex;
@@ -159,11 +160,17 @@ impl legcal_pipeline::Observer for Progress {
         if self.stages {
             eprintln!("{name}: {seconds:.1} s");
         }
+        // A hook for the fault tests: stop after a named stage until a signal comes.
+        if std::env::var("LEGCAL_TEST_PAUSE_AFTER").is_ok_and(|stage| stage == name) {
+            eprintln!("paused after {name}");
+            std::thread::sleep(std::time::Duration::from_secs(120));
+        }
     }
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    transaction::exit_cleanly_on_signals();
     let result = match cli.command {
         Command::Run(args) => run_cmd::run(&args),
         Command::Camera(args) => camera_cmd::run_command(&args),

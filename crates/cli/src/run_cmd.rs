@@ -1,16 +1,17 @@
 //! `legcal run`: photos in, I4 parameters out (the stages: `legcal_pipeline::run`). This file
 //! reads the arguments, checks the outputs can be written, and writes and prints the result.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
-use legcal_dataset::output::{check_writable, write_file, Overwrite};
+use anyhow::{bail, Result};
+use legcal_dataset::output::{write_file, Overwrite};
 use legcal_dataset::ToolStamp;
 use legcal_pipeline::{
     CameraSource, Inputs, IntrinsicsMode, PipelineError, RunOptions, RunResult, Truth,
 };
 
-use crate::{overwrite_of, Outcome, Progress};
+use crate::transaction::Transaction;
+use crate::{Outcome, Progress};
 
 /// The dataset `legcal run` uses when none is named.
 pub const SAMPLE_DATASET: &str = "calib-data/sample";
@@ -36,9 +37,16 @@ pub struct Args {
     /// Do not write the overlays (each photo with predicted and fitted limbs).
     #[arg(long)]
     no_overlays: bool,
-    /// Overwrite existing outputs.
+    /// Replace an earlier run's output folder.
     #[arg(long)]
     force: bool,
+    /// Go on without the photos of legs.csv that cannot be used (unreadable, not an image,
+    /// another camera's size): a warning instead of a failed quality gate (exit code 1).
+    #[arg(long)]
+    allow_missing_photos: bool,
+    /// Read photos that legs.csv names outside the dataset folder (absolute, or with `..`).
+    #[arg(long)]
+    allow_outside_dataset: bool,
     /// Print i4-params.json on stdout instead of the summary.
     #[arg(long)]
     json: bool,
@@ -46,7 +54,6 @@ pub struct Args {
 
 /// The output files of a run.
 struct Outputs {
-    dir: PathBuf,
     camera: PathBuf,
     camera_yaml: PathBuf,
     axes: PathBuf,
@@ -64,7 +71,6 @@ impl Outputs {
             params: dir.join("i4-params.json"),
             report: dir.join("report.html"),
             overlays: dir.join("overlays"),
-            dir,
         }
     }
 }
@@ -85,6 +91,56 @@ fn dataset_of(args: &Args) -> Result<(PathBuf, Option<PathBuf>)> {
     Ok((sample, truth))
 }
 
+/// What `legcal run` writes into its folder; a folder that holds anything else is not
+/// replaced (it is not a run's folder).
+const RUN_OUTPUTS: [&str; 6] = [
+    "camera.json",
+    "camera.yml",
+    "axes.json",
+    "i4-params.json",
+    "report.html",
+    "overlays",
+];
+
+/// Refuses an output folder that would destroy the dataset or files no run wrote, or that
+/// exists without `--force`.
+fn check_out_dir(out_dir: &Path, dataset: &Path, force: bool) -> Result<()> {
+    let absolute = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    let (out_abs, dataset_abs) = (absolute(out_dir), absolute(dataset));
+    if dataset_abs.starts_with(&out_abs) {
+        bail!(
+            "--out {} is the dataset folder or contains it: a run replaces its output folder whole; choose another --out",
+            out_dir.display()
+        );
+    }
+    let Ok(entries) = std::fs::read_dir(out_dir) else {
+        if out_dir.exists() {
+            bail!(
+                "{} exists and is not a folder; choose another --out",
+                out_dir.display()
+            );
+        }
+        return Ok(());
+    };
+    let mut entries = entries.flatten().peekable();
+    if entries.peek().is_some() && !force {
+        bail!(
+            "{} exists; pass --force to replace it with this run's outputs, or choose another --out",
+            out_dir.display()
+        );
+    }
+    for entry in entries {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if !RUN_OUTPUTS.contains(&name.as_str()) {
+            bail!(
+                "{} holds {name}, which legcal run does not write; a run replaces its folder whole: choose another --out",
+                out_dir.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 pub fn run(args: &Args) -> Result<Outcome> {
     let (dataset, truth_path) = dataset_of(args)?;
     let out_dir = args.out.clone().unwrap_or_else(|| {
@@ -93,82 +149,76 @@ pub fn run(args: &Args) -> Result<Outcome> {
             .map_or("dataset".into(), |n| n.to_string_lossy().to_string());
         PathBuf::from("out").join(name)
     });
-    let outputs = Outputs::in_dir(out_dir);
-    let overwrite = overwrite_of(args.force);
     // Check everything that can be checked before the long work.
-    for path in [&outputs.axes, &outputs.params, &outputs.report] {
-        check_writable(path, overwrite)?;
-    }
-    if args.camera.is_none() {
-        check_writable(&outputs.camera, overwrite)?;
-        check_writable(&outputs.camera_yaml, overwrite)?;
-    }
-    if !args.no_overlays && outputs.overlays.exists() && !args.force {
-        bail!(
-            "{} exists; pass --force to overwrite its overlays, --no-overlays, or choose another --out",
-            outputs.overlays.display()
-        );
-    }
+    check_out_dir(&out_dir, &dataset, args.force)?;
     let inputs = Inputs::load(&dataset)?;
     inputs.check_pose_sets()?;
-    let options = RunOptions {
-        camera: args
-            .camera
-            .clone()
-            .map_or(CameraSource::Calibrate, CameraSource::File),
-        intrinsics: args.intrinsics,
-        truth: truth_path.as_deref().map(Truth::load).transpose()?,
-        overlays: (!args.no_overlays).then(|| outputs.overlays.clone()),
-    };
-    if matches!(options.camera, CameraSource::Calibrate) {
+    inputs.check_photo_paths(args.allow_outside_dataset)?;
+    let truth = truth_path.as_deref().map(Truth::load).transpose()?;
+    let camera_source = args
+        .camera
+        .clone()
+        .map_or(CameraSource::Calibrate, CameraSource::File);
+    if matches!(camera_source, CameraSource::Calibrate) {
         legcal_pipeline::camera::calibration_board(&inputs)?;
     }
-    std::fs::create_dir_all(&outputs.dir)
-        .with_context(|| format!("cannot create {}", outputs.dir.display()))?;
+    // Everything is written into a staging folder beside --out, moved into place at the end.
+    let transaction = Transaction::folder(&out_dir)?;
+    let staged = Outputs::in_dir(transaction.dir().to_path_buf());
+    let options = RunOptions {
+        camera: camera_source,
+        intrinsics: args.intrinsics,
+        truth,
+        overlays: (!args.no_overlays).then(|| staged.overlays.clone()),
+        allow_missing_photos: args.allow_missing_photos,
+    };
     let result = match legcal_pipeline::run(&inputs, &options, &Progress::new()) {
         Ok(result) => result,
-        Err(PipelineError::Refinement { error, axes }) => {
-            // The axes are written all the same, for `legcal identify`.
-            let written = write_file(&outputs.axes, &axes.to_json(), overwrite).is_ok();
-            let hint = if written {
-                format!(
-                    "; the bar axes are in {}: `legcal identify --axes {} --config {} --out {}` gives the paper's four steps alone",
-                    outputs.axes.display(),
-                    outputs.axes.display(),
-                    inputs.config_path().display(),
-                    outputs.dir.display()
-                )
-            } else {
-                String::new()
-            };
-            bail!("the refinement failed: {error}{hint}");
+        Err(failure) => {
+            print_warnings(&failure.warnings, "until then");
+            if let PipelineError::Refinement { error, .. } = failure.error {
+                bail!(
+                    "the refinement failed: {error}; `legcal legs {} --camera CAMERA.json --out axes.json` and `legcal identify --axes axes.json --config {}` give the paper's four steps alone",
+                    inputs.dataset.display(),
+                    inputs.config_path().display()
+                );
+            }
+            return Err(failure.error.into());
         }
-        Err(e) => return Err(e.into()),
     };
-    write_outputs(&result, &outputs, overwrite, args.camera.is_none())?;
-    print_result(&result, &outputs, args);
+    write_outputs(&result, &staged)?;
+    transaction.commit()?;
+    print_result(&result, &Outputs::in_dir(out_dir), args);
     Ok(Outcome::of_gates(&result.failed_gates))
 }
 
-/// Writes camera.json and camera.yml (when calibrated here), axes.json, i4-params.json and
-/// report.html.
-fn write_outputs(
-    result: &RunResult,
-    outputs: &Outputs,
-    overwrite: Overwrite,
-    calibrated_here: bool,
-) -> Result<()> {
-    if calibrated_here {
-        write_file(&outputs.camera, &result.camera.file.to_json(), overwrite)?;
-        if let Some(calibration) = &result.camera.calibration {
-            legcal_camera::yaml::write_opencv_yaml(&outputs.camera_yaml, calibration)?;
-        }
+/// Writes camera.json (the calibration made here, or a copy of the one given), camera.yml
+/// (when calibrated here), axes.json, i4-params.json and report.html into `outputs`' folder.
+fn write_outputs(result: &RunResult, outputs: &Outputs) -> Result<()> {
+    let overwrite = Overwrite::Allow;
+    write_file(&outputs.camera, &result.camera.file.to_json(), overwrite)?;
+    if let Some(calibration) = &result.camera.calibration {
+        legcal_camera::yaml::write_opencv_yaml(&outputs.camera_yaml, calibration)?;
     }
     write_file(&outputs.axes, &result.axes_file().to_json(), overwrite)?;
     write_file(&outputs.params, &result.params_file().to_json(), overwrite)?;
     let report = result.report_html(ToolStamp::of_this_process().command_line);
     write_file(&outputs.report, &report, overwrite)?;
     Ok(())
+}
+
+/// The warnings on stderr, the first ten; `when` says of which moment.
+fn print_warnings(warnings: &[String], when: &str) {
+    if warnings.is_empty() {
+        return;
+    }
+    eprintln!("{} warnings {when}:", warnings.len());
+    for w in warnings.iter().take(10) {
+        eprintln!("warning: {w}");
+    }
+    if warnings.len() > 10 {
+        eprintln!("… and {} more", warnings.len() - 10);
+    }
 }
 
 /// The summary (or i4-params.json with `--json`) on stdout, the warnings on stderr.
@@ -182,21 +232,8 @@ fn print_result(result: &RunResult, outputs: &Outputs, args: &Args) {
             outputs.params.display(),
             outputs.axes.display(),
             outputs.report.display(),
-            if args.camera.is_none() {
-                format!(", {}", outputs.camera.display())
-            } else {
-                String::new()
-            }
+            outputs.camera.display()
         );
     }
-    let warnings = &result.warnings;
-    if !warnings.is_empty() {
-        eprintln!("{} warnings (listed in the report):", warnings.len());
-        for w in warnings.iter().take(10) {
-            eprintln!("warning: {w}");
-        }
-        if warnings.len() > 10 {
-            eprintln!("… and {} more", warnings.len() - 10);
-        }
-    }
+    print_warnings(&result.warnings, "(listed in the report)");
 }

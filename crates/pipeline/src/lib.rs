@@ -160,6 +160,12 @@ pub struct Inputs {
 impl Inputs {
     /// Reads `i4.toml`, `legs.csv` and `straightness.csv` (optional) of `dataset`.
     pub fn load(dataset: &Path) -> Result<Inputs, PipelineError> {
+        if !dataset.is_dir() {
+            return Err(PipelineError::Input(format!(
+                "{}: no such dataset folder (it holds i4.toml, legs.csv, legs/ and camera/)",
+                dataset.display()
+            )));
+        }
         let config = I4Config::load(&dataset.join("i4.toml"))?;
         let rows = legs_csv::load(&dataset.join("legs.csv"))?;
         let straightness_path = dataset.join("straightness.csv");
@@ -179,6 +185,32 @@ impl Inputs {
     /// The dataset's `i4.toml`.
     pub fn config_path(&self) -> PathBuf {
         self.dataset.join("i4.toml")
+    }
+
+    /// Refuses photo paths of legs.csv that leave the dataset folder (absolute, or with
+    /// `..`), unless `allow_outside`.
+    pub fn check_photo_paths(&self, allow_outside: bool) -> Result<(), PipelineError> {
+        if allow_outside {
+            return Ok(());
+        }
+        for row in &self.rows {
+            let path = Path::new(&row.image);
+            let outside = path.is_absolute()
+                || path.components().any(|c| {
+                    !matches!(
+                        c,
+                        std::path::Component::Normal(_) | std::path::Component::CurDir
+                    )
+                });
+            if outside {
+                return Err(PipelineError::Input(format!(
+                    "{}: photo {:?} is outside the dataset folder; photos are named relative to it (legs/0001.png), or pass --allow-outside-dataset",
+                    self.dataset.join("legs.csv").display(),
+                    row.image
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// Checks from legs.csv alone, before any photo is measured, that its pose sets can
@@ -241,7 +273,28 @@ pub struct RunOptions {
     pub truth: Option<Truth>,
     /// The folder for the overlays (JPEG), when wanted.
     pub overlays: Option<PathBuf>,
+    /// Photos of legs.csv that cannot be used (unreadable, not an image, another camera's
+    /// size) are a warning instead of a failed quality gate.
+    pub allow_missing_photos: bool,
 }
+
+/// A run that stopped: why, and the warnings collected until then (often the reason: every
+/// photo of the wrong size, say).
+#[derive(Debug)]
+pub struct Failure {
+    /// Why the run stopped.
+    pub error: PipelineError,
+    /// The warnings until then.
+    pub warnings: Vec<String>,
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.error.fmt(f)
+    }
+}
+
+impl std::error::Error for Failure {}
 
 /// The whole run: camera, first look, four steps, refinement, second look, refinement in every
 /// treatment of the intrinsics, validation; the result for the files, the report and the
@@ -250,6 +303,18 @@ pub fn run(
     inputs: &Inputs,
     options: &RunOptions,
     observer: &dyn Observer,
+) -> Result<RunResult, Failure> {
+    let mut warnings = Vec::new();
+    run_collecting(inputs, options, observer, &mut warnings)
+        .map_err(|error| Failure { error, warnings })
+}
+
+/// [`run`], with the warnings in `warnings` as they come.
+fn run_collecting(
+    inputs: &Inputs,
+    options: &RunOptions,
+    observer: &dyn Observer,
+    warnings: &mut Vec<String>,
 ) -> Result<RunResult, PipelineError> {
     let total = Instant::now();
     let mut stages = Stages::default();
@@ -264,7 +329,7 @@ pub fn run(
         }
         (CameraSource::Calibrate, None) => unreachable!("the board was read above"),
     })?;
-    let mut warnings = camera.warnings();
+    warnings.extend(camera.warnings());
     let overlays = options.overlays.as_deref().map(|dir| (dir, "jpg"));
     let prior = look::prior_of(inputs)?;
     let refiner = Refiner::new(inputs, &camera.intrinsics, options.intrinsics)?;
@@ -277,7 +342,13 @@ pub fn run(
             observer,
         )
     })?;
-    look::check_every_leg_seen(&measured.photos, &inputs.dataset)?;
+    let seen = measured
+        .require_bars(&inputs.dataset, inputs.rows.len())
+        .and_then(|()| look::check_every_leg_seen(&measured.photos, &inputs.dataset));
+    if let Err(e) = seen {
+        warnings.extend(measured.warnings);
+        return Err(e);
+    }
     let identified = look::identify_and_look_again(
         inputs,
         &camera.intrinsics.camera,
@@ -286,7 +357,14 @@ pub fn run(
         &mut measured,
         &mut stages,
         observer,
-    )?;
+    );
+    let identified = match identified {
+        Ok(identified) => identified,
+        Err(e) => {
+            warnings.extend(measured.warnings);
+            return Err(e);
+        }
+    };
     warnings.extend(identified.warnings(&measured));
     let start = identified.refined_start();
     let modes = stages.time(observer, "other intrinsics", || {
@@ -315,7 +393,7 @@ pub fn run(
         modes,
         validation,
         stages,
-        warnings,
+        std::mem::take(warnings),
         total.elapsed().as_secs_f64(),
     ))
 }

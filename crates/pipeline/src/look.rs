@@ -26,6 +26,9 @@ pub struct Measured {
     pub photos: Vec<Photo>,
     /// Photos with none (unreadable, or no bar found).
     pub excluded: Vec<String>,
+    /// Photos that could not be measured at all, and why (unreadable, not an image, not this
+    /// camera's size): a subset of `excluded`.
+    pub unusable: Vec<(String, String)>,
     /// Per photo and bar, in photo order; each starts with its photo's name and a colon.
     pub warnings: Vec<String>,
     /// The number of bars in `photos`.
@@ -34,7 +37,8 @@ pub struct Measured {
 
 /// The outcome of one photo.
 struct PhotoOutcome {
-    photo: Option<Photo>,
+    /// The bars found, or why the photo could not be measured.
+    photo: Result<Photo, String>,
     warnings: Vec<String>,
 }
 
@@ -108,24 +112,41 @@ pub fn measure_rows(
     for (row, outcome) in rows.iter().zip(outcomes) {
         measured.warnings.extend(outcome.warnings);
         match outcome.photo {
-            Some(photo) if !photo.bars.is_empty() => {
+            Ok(photo) if !photo.bars.is_empty() => {
                 measured.bars_found += photo.bars.len();
                 measured.photos.push(photo);
             }
-            _ => measured.excluded.push(row.image.clone()),
+            Ok(_) => measured.excluded.push(row.image.clone()),
+            Err(why) => {
+                measured.excluded.push(row.image.clone());
+                measured.unusable.push((row.image.clone(), why));
+            }
         }
-    }
-    if measured.photos.is_empty() {
-        return Err(PipelineError::NoBar {
-            photos: rows.len(),
-            dataset: dataset.to_path_buf(),
-        });
     }
     Ok(measured)
 }
 
+impl Measured {
+    /// An error when no photo of the `photos` listed has a bar.
+    pub fn require_bars(&self, dataset: &Path, photos: usize) -> Result<(), PipelineError> {
+        if self.photos.is_empty() {
+            return Err(PipelineError::NoBar {
+                photos,
+                dataset: dataset.to_path_buf(),
+            });
+        }
+        Ok(())
+    }
+}
+
 /// A photo in grey levels, checked against the camera's image size, or why not.
 pub fn read_photo(path: &Path, camera: &Camera) -> Result<image::GrayImage, String> {
+    // Checked before opening: a FIFO or a device would block the read or never end.
+    match std::fs::metadata(path) {
+        Ok(meta) if meta.is_file() => {}
+        Ok(_) => return Err("not a regular file".to_string()),
+        Err(e) => return Err(format!("cannot be read ({e})")),
+    }
     let grey = image::open(path)
         .map_err(|e| format!("cannot be read ({e})"))?
         .to_luma8();
@@ -169,8 +190,8 @@ fn measure_row(
     overlays: Overlays,
 ) -> PhotoOutcome {
     let skipped = |why: String| PhotoOutcome {
-        photo: None,
         warnings: vec![format!("{}: {why}; photo skipped", row.image)],
+        photo: Err(why),
     };
     let path = dataset.join(&row.image);
     let (grey, measured) = match measure_photo(workspace, &path, camera, prior, &row.q, range) {
@@ -192,7 +213,7 @@ fn measure_row(
     }
     let bars = measured.bars.iter().map(|b| b.observation()).collect();
     PhotoOutcome {
-        photo: Some(Photo {
+        photo: Ok(Photo {
             image: row.image.clone(),
             q: row.q,
             set: row.set,
@@ -202,9 +223,11 @@ fn measure_row(
     }
 }
 
-/// The overlay file of a photo: its dataset path flattened, with `extension`.
+/// The overlay file of a photo: its dataset path flattened, with `extension`; `_` is doubled
+/// first, so that two photos never share an overlay (`legs/x_y.png` → `legs_x__y`,
+/// `legs_x/y.png` → `legs__x_y`).
 pub fn overlay_name(image: &str, extension: &str) -> String {
-    let flat = image.replace(['/', '\\'], "_");
+    let flat = image.replace('_', "__").replace(['/', '\\'], "_");
     match flat.rsplit_once('.') {
         Some((stem, _)) => format!("{stem}.{extension}"),
         None => format!("{flat}.{extension}"),
@@ -389,6 +412,9 @@ pub fn second_look(
     let Ok(again) = again else {
         return look;
     };
+    if again.photos.is_empty() {
+        return look;
+    }
     let replaced = replace_improved(measured, again.photos, &left_out, &mut look);
     if let (Some((dir, extension)), Some((second, _))) = (overlays, &second_dir) {
         for image in &replaced {
@@ -414,6 +440,9 @@ pub fn second_look(
     measured
         .excluded
         .retain(|image| !photos.iter().any(|p| &p.image == image));
+    measured
+        .unusable
+        .retain(|(image, _)| !photos.iter().any(|p| &p.image == image));
     measured.bars_found = photos.iter().map(|p| p.bars.len()).sum();
     look
 }

@@ -147,8 +147,15 @@ impl RunResult {
                 "{name}: the four-step parameters cannot place the plate for its encoders; left out of the refinement"
             ));
         }
-        let failed_gates =
+        let mut failed_gates =
             quality_gates(&camera, refined, measured.excluded.len(), inputs.rows.len());
+        if let Some(unusable) = unusable_photos(&measured) {
+            if options.allow_missing_photos {
+                warnings.push(unusable);
+            } else {
+                failed_gates.push(unusable);
+            }
+        }
         let downweighted = downweighted(refined);
         RunResult {
             dataset: inputs.dataset.display().to_string(),
@@ -295,7 +302,8 @@ impl RunResult {
                 rms_px: p.rms_px,
                 worst_px: p.worst_px,
                 downweighted: p.downweighted,
-                overlay: overlay_dir.map(|d| format!("{d}/{}", overlay_name(&p.image, "jpg"))),
+                overlay: overlay_dir
+                    .map(|d| format!("{d}/{}", escape_link(&overlay_name(&p.image, "jpg")))),
             })
             .collect()
     }
@@ -370,6 +378,23 @@ fn downweighted(refined: &Refined) -> Vec<String> {
             )
         })
         .collect()
+}
+
+/// The photos of legs.csv that could not be used, each with its reason, as one sentence.
+fn unusable_photos(measured: &Measured) -> Option<String> {
+    if measured.unusable.is_empty() {
+        return None;
+    }
+    let each: Vec<String> = measured
+        .unusable
+        .iter()
+        .map(|(image, why)| format!("{image} ({why})"))
+        .collect();
+    Some(format!(
+        "legs: {} photos of legs.csv could not be used: {} (fix or remove them from legs.csv; --allow-missing-photos goes on without them)",
+        measured.unusable.len(),
+        each.join(", ")
+    ))
 }
 
 /// The quality gates that failed, as sentences.
@@ -485,4 +510,17 @@ fn rms_mm(models: &[String], rms_m: &[f64], decimals: usize) -> String {
         .map(|(m, r)| format!("{m} {:.decimals$}", r * 1e3))
         .collect();
     parts.join(", ")
+}
+
+/// A file name as a relative link: every byte outside `A–Z a–z 0–9 - . _ ~` percent-encoded
+/// (a `#` or `?` in a photo's name would otherwise cut the link).
+fn escape_link(name: &str) -> String {
+    name.bytes()
+        .map(|b| match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' => {
+                (b as char).to_string()
+            }
+            _ => format!("%{b:02X}"),
+        })
+        .collect()
 }

@@ -1,0 +1,292 @@
+//! A command's outputs as a transaction: all of them or none.
+//!
+//! The outputs are written into a staging folder beside their destination
+//! (`.NAME.staging-PID`) and moved into place by [`Transaction::commit`]; until then the
+//! previous outputs are untouched. A lock file beside the destination (`.NAME.lock`, holding
+//! the pid and the start time) refuses a second command on the same destination; one left by a
+//! killed command (its pid no longer runs) is taken over, and so is its staging folder, each
+//! said on stderr. SIGINT and SIGTERM remove the staging folder and the lock and exit with 130
+//! and 143; a signal during the commit waits for it to finish.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use anyhow::{bail, Context, Result};
+
+/// What an interrupted process must remove: the staging folder and the lock of the
+/// transaction in progress. The commit holds the mutex while it moves files.
+static IN_PROGRESS: Mutex<Option<(PathBuf, PathBuf)>> = Mutex::new(None);
+
+/// What is written.
+enum Target {
+    /// A folder that the staging folder replaces whole.
+    Folder(PathBuf),
+    /// Files, each moved from the staging folder to its path.
+    Files(Vec<PathBuf>),
+}
+
+/// Outputs being written.
+pub struct Transaction {
+    target: Target,
+    staging: PathBuf,
+    lock: PathBuf,
+    done: bool,
+}
+
+/// `.NAME.SUFFIX` beside `path`.
+fn beside(path: &Path, suffix: &str) -> Result<PathBuf> {
+    let name = path
+        .file_name()
+        .with_context(|| format!("{}: not a file or folder name", path.display()))?;
+    let parent = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    Ok(parent.join(format!(".{}.{suffix}", name.to_string_lossy())))
+}
+
+/// Whether process `pid` still runs.
+fn running(pid: u32) -> bool {
+    pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// Takes the lock beside `destination`, or says who holds it.
+fn take_lock(destination: &Path) -> Result<PathBuf> {
+    let lock = beside(destination, "lock")?;
+    if let Some(parent) = lock.parent() {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+    let now = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let content = format!("{} {now}\n", std::process::id());
+    for _ in 0..2 {
+        match std::fs::File::create_new(&lock) {
+            Ok(_) => {
+                std::fs::write(&lock, &content)
+                    .with_context(|| format!("cannot write {}", lock.display()))?;
+                return Ok(lock);
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let held = std::fs::read_to_string(&lock).unwrap_or_default();
+                let mut words = held.split_whitespace();
+                let pid = words.next().and_then(|p| p.parse::<u32>().ok());
+                let since = words.next().and_then(|t| t.parse::<u64>().ok());
+                match pid {
+                    Some(pid) if running(pid) => bail!(
+                        "{} is being written by another legcal (pid {pid}, for {} s; its lock is {}): wait for it, or choose another output",
+                        destination.display(),
+                        since.map_or(0, |t| now.saturating_sub(t)),
+                        lock.display()
+                    ),
+                    _ => {
+                        eprintln!(
+                            "note: {} was left by a legcal that no longer runs{}; taken over",
+                            lock.display(),
+                            pid.map_or(String::new(), |p| format!(" (pid {p})"))
+                        );
+                        std::fs::remove_file(&lock)
+                            .with_context(|| format!("cannot remove {}", lock.display()))?;
+                    }
+                }
+            }
+            Err(e) => {
+                return Err(e).with_context(|| {
+                    format!(
+                        "cannot write beside {} (the lock {})",
+                        destination.display(),
+                        lock.display()
+                    )
+                })
+            }
+        }
+    }
+    bail!("cannot take the lock {}", lock.display())
+}
+
+/// Removes the staging folders and old copies beside `destination` that commands which no
+/// longer run left behind, and says so.
+fn remove_debris(destination: &Path) {
+    let (Ok(staging), Some(parent)) = (beside(destination, "staging-"), destination.parent())
+    else {
+        return;
+    };
+    let prefix = staging
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let old = prefix.replace(".staging-", ".old-");
+    let parent = if parent.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        parent
+    };
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let pid = name
+            .strip_prefix(&prefix)
+            .or_else(|| name.strip_prefix(&old))
+            .and_then(|p| p.parse::<u32>().ok());
+        if let Some(pid) = pid.filter(|&p| !running(p)) {
+            let path = entry.path();
+            let removed = std::fs::remove_dir_all(&path).or_else(|_| std::fs::remove_file(&path));
+            if removed.is_ok() {
+                eprintln!(
+                    "note: removed {}, left by an interrupted legcal (pid {pid})",
+                    path.display()
+                );
+            }
+        }
+    }
+}
+
+impl Transaction {
+    /// Outputs that replace the folder `folder` whole.
+    pub fn folder(folder: &Path) -> Result<Transaction> {
+        Transaction::begin(Target::Folder(folder.to_path_buf()), folder)
+    }
+
+    /// Outputs that are the files `files` (the first one names the lock and the staging
+    /// folder).
+    pub fn files(files: &[PathBuf]) -> Result<Transaction> {
+        let first = files.first().context("no output file")?.clone();
+        Transaction::begin(Target::Files(files.to_vec()), &first)
+    }
+
+    fn begin(target: Target, destination: &Path) -> Result<Transaction> {
+        let lock = take_lock(destination)?;
+        remove_debris(destination);
+        let staging = beside(destination, &format!("staging-{}", std::process::id()))?;
+        let result = std::fs::create_dir_all(&staging)
+            .with_context(|| format!("cannot write beside {}", destination.display()));
+        if let Err(e) = result {
+            let _ = std::fs::remove_file(&lock);
+            return Err(e);
+        }
+        if let Ok(mut slot) = IN_PROGRESS.lock() {
+            *slot = Some((staging.clone(), lock.clone()));
+        }
+        Ok(Transaction {
+            target,
+            staging,
+            lock,
+            done: false,
+        })
+    }
+
+    /// The folder to write into: the staged copy of the output folder, or the folder in which
+    /// [`Transaction::staged`] puts each file.
+    pub fn dir(&self) -> &Path {
+        &self.staging
+    }
+
+    /// Where the output file `path` is staged.
+    pub fn staged(&self, path: &Path) -> PathBuf {
+        match path.file_name() {
+            Some(name) => self.staging.join(name),
+            None => self.staging.join("output"),
+        }
+    }
+
+    /// Moves the outputs into place. For a folder: the old one aside, the new one in, the old
+    /// one removed; for files: each moved over its old version.
+    pub fn commit(mut self) -> Result<()> {
+        let guard = IN_PROGRESS.lock();
+        let moved = match &self.target {
+            Target::Folder(folder) => self.replace_folder(folder),
+            Target::Files(files) => files.iter().try_for_each(|file| {
+                let staged = self.staged(file);
+                if !staged.exists() {
+                    return Ok(());
+                }
+                if let Some(parent) = file.parent().filter(|p| !p.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(parent)
+                        .with_context(|| format!("cannot create {}", parent.display()))?;
+                }
+                std::fs::rename(&staged, file)
+                    .with_context(|| format!("cannot move {} into place", file.display()))
+            }),
+        };
+        if moved.is_ok() {
+            let _ = std::fs::remove_dir_all(&self.staging);
+            let _ = std::fs::remove_file(&self.lock);
+            self.done = true;
+            if let Ok(mut slot) = guard {
+                *slot = None;
+            }
+        }
+        moved
+    }
+
+    fn replace_folder(&self, folder: &Path) -> Result<()> {
+        let old = beside(folder, &format!("old-{}", std::process::id()))?;
+        let had_old = folder.exists();
+        if had_old {
+            std::fs::rename(folder, &old)
+                .with_context(|| format!("cannot move {} aside", folder.display()))?;
+        }
+        if let Err(e) = std::fs::rename(&self.staging, folder) {
+            if had_old {
+                let _ = std::fs::rename(&old, folder);
+            }
+            return Err(e).with_context(|| format!("cannot move the new {} in", folder.display()));
+        }
+        if had_old {
+            let _ = std::fs::remove_dir_all(&old);
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Transaction {
+    /// Without a commit, nothing is left: the staging folder and the lock are removed.
+    fn drop(&mut self) {
+        if !self.done {
+            let guard = IN_PROGRESS.lock();
+            let _ = std::fs::remove_dir_all(&self.staging);
+            let _ = std::fs::remove_file(&self.lock);
+            if let Ok(mut slot) = guard {
+                *slot = None;
+            }
+        }
+    }
+}
+
+/// On SIGINT or SIGTERM: the transaction in progress removed, exit code 128 + the signal
+/// (130, 143), as other Unix tools.
+pub fn exit_cleanly_on_signals() {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        if let Some(signal) = signals.forever().next() {
+            let name = if signal == SIGINT {
+                "SIGINT"
+            } else {
+                "SIGTERM"
+            };
+            // Waits for a commit in progress; then nothing is half-written.
+            let guard = IN_PROGRESS.lock();
+            let cleaned = match guard {
+                Ok(mut slot) => slot.take().map(|(staging, lock)| {
+                    let _ = std::fs::remove_dir_all(staging);
+                    let _ = std::fs::remove_file(lock);
+                }),
+                Err(_) => None,
+            };
+            let what = if cleaned.is_some() {
+                "; nothing was written, earlier outputs are as they were"
+            } else {
+                ""
+            };
+            eprintln!("interrupted by {name}{what}");
+            std::process::exit(128 + signal);
+        }
+    });
+}
