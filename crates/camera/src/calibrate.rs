@@ -28,7 +28,7 @@ use crate::{opencv_error, CameraError};
 pub struct CalibrationOptions {
     /// Fit OpenCV's rational model (k4–k6) too.
     pub rational: bool,
-    /// Never reject views below this count.
+    /// A view is rejected only while more than this many views are used.
     pub min_views: usize,
     /// A view whose RMS exceeds this multiple of the median view RMS…
     pub outlier_factor: f64,
@@ -50,12 +50,17 @@ impl Default for CalibrationOptions {
 /// One view's part in the calibration.
 #[derive(Clone, Debug)]
 pub struct ViewResult {
+    /// The photo.
     pub image: PathBuf,
+    /// Whether the view took part in the final calibration.
     pub used: bool,
-    /// RMS reprojection error of the view's corners (px), at the final model (for a rejected
-    /// view: with its pose re-fitted to the final model... see `rejection`).
+    /// RMS reprojection error of the view's corners at the final model, px; NaN for a rejected
+    /// view (its RMS at the fit that rejected it is in `rejection`).
     pub rms_px: f64,
+    /// Largest reprojection error of the view's corners at the final model, px; NaN for a
+    /// rejected view.
     pub worst_px: f64,
+    /// Why the view was rejected, if it was.
     pub rejection: Option<String>,
     /// Pose of the board in the camera frame (for used views).
     pub cam_from_board: Option<Isometry3<f64>>,
@@ -70,6 +75,7 @@ pub struct Calibration {
     pub rms_px: f64,
     /// OpenCV's own standard deviations, the layout of `Camera::params` (for comparison).
     pub std_opencv: Vec<f64>,
+    /// Every detection's part, in the order of the detections given.
     pub views: Vec<ViewResult>,
     /// Corners of the used views (px), for the coverage of the uncertainty report.
     pub used_corners: Vec<Vector2<f64>>,
@@ -196,7 +202,8 @@ fn view_errors(
     ((sum / corners.len() as f64).sqrt(), worst)
 }
 
-/// Calibrates from the detections (all of one image size).
+/// Calibrates from the detections (all of one image size), rejecting bad views as the module
+/// documentation says.
 pub fn calibrate(
     detections: &[Detection],
     board: &BoardSpec,

@@ -25,8 +25,11 @@ const MAX_WINDOW_HALF_PX: i32 = 15;
 /// A checkerboard: inner corners per row (`cols`) and per column (`rows`), square size (m).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BoardSpec {
+    /// Inner corners along a row (the number of columns of the corner grid).
     pub cols: u32,
+    /// Inner corners along a column (the number of rows of the corner grid).
     pub rows: u32,
+    /// Side of one square, m.
     pub square: f64,
 }
 
@@ -51,6 +54,7 @@ impl BoardSpec {
             .collect()
     }
 
+    /// Number of inner corners, `cols · rows`.
     pub fn corner_count(&self) -> usize {
         (self.cols * self.rows) as usize
     }
@@ -59,7 +63,9 @@ impl BoardSpec {
 /// The corners found in one photo.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Detection {
+    /// The photo.
     pub image: PathBuf,
+    /// Its `(width, height)`, px.
     pub size: (u32, u32),
     /// Pixel coordinates (origin at the centre of the top-left pixel), detection order.
     pub corners: Vec<Vector2<f64>>,
@@ -67,18 +73,34 @@ pub struct Detection {
     pub spacing_px: f64,
     /// Half-size of the sub-pixel window used, px (0 for the SB detector).
     pub window_half_px: i32,
+    /// Which detector found them: `findChessboardCorners+cornerSubPix` or
+    /// `findChessboardCornersSB`.
     pub detector: &'static str,
 }
 
 /// What became of one photo.
 #[derive(Clone, Debug, PartialEq)]
 pub enum DetectionOutcome {
+    /// Every corner of the board was found.
     Found(Detection),
-    NotFound { image: PathBuf, size: (u32, u32) },
-    Unreadable { image: PathBuf, reason: String },
+    /// The photo was read but neither detector found the whole board.
+    NotFound {
+        /// The photo.
+        image: PathBuf,
+        /// Its `(width, height)`, px.
+        size: (u32, u32),
+    },
+    /// The photo could not be read or decoded (a truncated JPEG included).
+    Unreadable {
+        /// The photo.
+        image: PathBuf,
+        /// Why.
+        reason: String,
+    },
 }
 
 impl DetectionOutcome {
+    /// The photo this outcome is about.
     pub fn image(&self) -> &Path {
         match self {
             DetectionOutcome::Found(d) => &d.image,
@@ -104,7 +126,8 @@ fn is_jpeg(path: &Path) -> bool {
         .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "jpg" | "jpeg"))
 }
 
-/// Reads a photo as 8-bit grey.
+/// Reads a photo as 8-bit grey; a truncated JPEG or an image OpenCV cannot decode is an error
+/// (the reason).
 pub fn read_grey(path: &Path) -> Result<Mat, String> {
     if is_jpeg(path) && !jpeg_is_complete(path)? {
         return Err("truncated JPEG (no end-of-image marker)".to_string());
@@ -133,7 +156,8 @@ fn smallest_spacing(corners: &[Vector2<f64>], board: &BoardSpec) -> f64 {
     smallest
 }
 
-/// The corners of `board` in the photo at `path`.
+/// The corners of `board` in the photo at `path`: `findChessboardCorners` and `cornerSubPix`,
+/// else `findChessboardCornersSB` (module documentation).
 pub fn detect_one(path: &Path, board: &BoardSpec) -> DetectionOutcome {
     match detect_inner(path, board) {
         Ok(outcome) => outcome,

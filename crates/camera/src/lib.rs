@@ -5,10 +5,14 @@
 //!
 //! - [`detect`]: board corners in each photo (in parallel), with a sub-pixel window sized to the
 //!   corner spacing of that photo.
-//! - [`calibrate`]: OpenCV's calibration, automatic rejection of bad views, per-view residuals,
-//!   and the full covariance of the intrinsics (from our own Jacobians at OpenCV's solution).
+//! - [`calibrate`](mod@calibrate): OpenCV's calibration, automatic rejection of bad views,
+//!   per-view residuals, and the full covariance of the intrinsics (from our own Jacobians at
+//!   OpenCV's solution).
 //! - [`pose`]: a board's pose from its corners and a calibrated camera (`solvePnP`).
 //! - [`yaml`]: an OpenCV FileStorage YAML that OpenCV programs read.
+//! - [`run`](mod@run): the whole stage on a folder of photos.
+
+#![warn(missing_docs)]
 
 pub mod calibrate;
 pub mod detect;
@@ -29,37 +33,74 @@ pub const IMAGE_EXTENSIONS: [&str; 7] = ["png", "jpg", "jpeg", "pgm", "tif", "ti
 /// Why the camera cannot be calibrated.
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
+    /// The photo folder does not exist (or is not a folder).
     #[error("{path}: no such folder; expected a folder of checkerboard photos (*.png, *.jpg)")]
-    NoFolder { path: PathBuf },
+    NoFolder {
+        /// The folder given.
+        path: PathBuf,
+    },
+    /// The photo folder cannot be listed.
     #[error("cannot list {path}: {source}")]
     List {
+        /// The folder.
         path: PathBuf,
+        /// Why.
         source: std::io::Error,
     },
+    /// The folder holds no file with an image extension ([`IMAGE_EXTENSIONS`]).
     #[error("{path} holds 0 images; expected checkerboard photos (*.png, *.jpg, *.pgm, *.tif)")]
-    NoImages { path: PathBuf },
+    NoImages {
+        /// The folder.
+        path: PathBuf,
+    },
+    /// The board was found in too few photos to calibrate.
     #[error("the {cols}×{rows} board was found in {found} photo(s) of {path}, at least {needed} are needed{hint}")]
     TooFewViews {
+        /// The folder.
         path: PathBuf,
+        /// Inner corners per row of the board looked for.
         cols: u32,
+        /// Inner corners per column of the board looked for.
         rows: u32,
+        /// Photos in which it was found.
         found: usize,
+        /// Photos needed ([`run::MIN_VIEWS`]).
         needed: usize,
+        /// Empty, or `"; <photo> shows a board of …"` when a nearby board size is found in a
+        /// photo where the given one is not.
         hint: String,
     },
+    /// The photos do not all have one size.
     #[error("photos of different sizes in one calibration: {first} is {first_size:?}, {other} is {other_size:?}")]
     MixedSizes {
+        /// The first photo.
         first: String,
+        /// Its `(width, height)`, px.
         first_size: (u32, u32),
+        /// A photo of another size.
         other: String,
+        /// Its `(width, height)`, px.
         other_size: (u32, u32),
     },
+    /// An OpenCV call failed.
     #[error("OpenCV failed in {what}: {message}")]
-    OpenCv { what: &'static str, message: String },
+    OpenCv {
+        /// Which call, or what was being done.
+        what: &'static str,
+        /// OpenCV's message.
+        message: String,
+    },
+    /// The calibration or pose ran but its result cannot be used (the reason given).
     #[error("the calibration result is unusable: {0}")]
     Unusable(String),
+    /// A file could not be written.
     #[error("cannot write {path}: {message}")]
-    Write { path: PathBuf, message: String },
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
 }
 
 pub(crate) fn opencv_error(what: &'static str) -> impl Fn(opencv::Error) -> CameraError {
@@ -69,8 +110,9 @@ pub(crate) fn opencv_error(what: &'static str) -> impl Fn(opencv::Error) -> Came
     }
 }
 
-/// The photos of a folder, sorted by name; non-image files are returned apart so the caller can
-/// say what it skipped.
+/// The photos of a folder (files with an extension of [`IMAGE_EXTENSIONS`]), sorted by name;
+/// the other files are returned apart so the caller can say what it skipped. An error when the
+/// folder holds no photo.
 pub fn list_images(folder: &Path) -> Result<(Vec<PathBuf>, Vec<PathBuf>), CameraError> {
     if !folder.is_dir() {
         return Err(CameraError::NoFolder {

@@ -17,6 +17,7 @@ use crate::{opencv_error, CameraError};
 pub struct BoardPose {
     /// Board frame (`docs/dataset.md`) → camera frame.
     pub cam_from_board: Isometry3<f64>,
+    /// RMS reprojection error over the board's corners, px.
     pub rms_px: f64,
     /// Covariance of the board origin in the camera frame (m²), from the corner residuals.
     pub origin_covariance: Matrix3<f64>,

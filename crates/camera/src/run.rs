@@ -21,24 +21,28 @@ pub const MIN_VIEWS: usize = 3;
 pub struct UncertaintySummary {
     /// Expected RMS difference to the true model over the covered area, px.
     pub expected_rms_px: f64,
+    /// At the image centre, px.
     pub centre_px: f64,
     /// Largest of the four edge midpoints, px.
     pub edges_px: f64,
-    /// Largest of the four image corners that project, px.
+    /// Largest of the four image corners that unproject, px (NaN when none does).
     pub corners_px: f64,
     /// The covered-area grid the rotation is fitted on.
     pub grid: Vec<Vector2<f64>>,
-    /// Fraction of the image's cells holding corners.
+    /// Fraction of the image's [`COVERAGE_CELL_PX`] cells that hold a corner of a used view.
     pub covered_fraction: f64,
 }
 
 /// What the camera stage produced.
 #[derive(Clone, Debug)]
 pub struct CameraRun {
+    /// The calibration.
     pub calibration: Calibration,
+    /// Its projection uncertainty.
     pub uncertainty: UncertaintySummary,
     /// Files not used, with the reason (not an image, unreadable, board not found).
     pub skipped: Vec<(PathBuf, String)>,
+    /// Files with an image extension in the folder.
     pub photos: usize,
 }
 

@@ -1,6 +1,6 @@
 //! The calibration as an OpenCV FileStorage YAML (the keys of OpenCV's calibration sample:
 //! `image_width`, `image_height`, `camera_matrix`, `distortion_coefficients`,
-//! `avg_reprojection_error`), so that OpenCV programs read it with `FileStorage`.
+//! `avg_reprojection_error`, `nframes`), so that OpenCV programs read it with `FileStorage`.
 
 use std::path::Path;
 
@@ -9,7 +9,8 @@ use opencv::prelude::*;
 
 use crate::{Calibration, CameraError};
 
-/// Writes `path` (its folder must exist; the caller checks for overwriting).
+/// Writes `path` (its folder must exist; the caller checks for overwriting): `nframes` counts
+/// the views used, `avg_reprojection_error` is [`Calibration::rms_px`].
 pub fn write_opencv_yaml(path: &Path, calibration: &Calibration) -> Result<(), CameraError> {
     let write_error = |e: opencv::Error| CameraError::Write {
         path: path.to_path_buf(),

@@ -31,10 +31,12 @@ use crate::{read_text, DatasetError, Warning};
 /// encoders resolve 1 µm, and text round trips lose far less.
 pub const ENCODER_AGREEMENT_M: f64 = 1e-9;
 
-/// The file as written.
+/// The file as written (unchecked: [`AxesFile::check`] turns it into [`Photo`]s).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct AxesFile {
+    /// The photos, in the file's order.
     pub photos: Vec<AxesPhotoRecord>,
+    /// Which program wrote the file, when it says.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tool: Option<crate::ToolStamp>,
 }
@@ -42,32 +44,46 @@ pub struct AxesFile {
 /// One photo as written in `axes.json`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct AxesPhotoRecord {
+    /// The photo's path relative to the dataset folder, as in `legs.csv`.
     pub image: String,
+    /// Encoder readings `q1` … `q4`, m (a non-finite value read as NaN).
     #[serde(deserialize_with = "lenient_array")]
     pub q: [f64; 4],
+    /// The pose set.
     pub set: PoseSet,
+    /// The bars seen in the photo.
     pub bars: Vec<BarRecord>,
 }
 
 /// One bar as written in `axes.json`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct BarRecord {
+    /// The leg as written; valid values 1..4.
     pub leg: i64,
+    /// The side as written; valid values `+1` and `−1`.
     pub side: i64,
+    /// Unit direction of the axis from the base towards the plate, camera frame (normalised on
+    /// checking; a length off 1 by more than 1e-3 is a warning).
     #[serde(deserialize_with = "lenient_array")]
     pub u: [f64; 3],
+    /// A point of the axis, camera frame, m: the point nearest the optical centre.
     #[serde(deserialize_with = "lenient_array")]
     pub point: [f64; 3],
+    /// 6×6 covariance over `(u, point)` (unitless in the `u` block, m in the cross terms, m² in
+    /// the `point` block).
     #[serde(
         default,
         skip_serializing_if = "Option::is_none",
         deserialize_with = "lenient_cov"
     )]
     pub cov: Option<[[f64; 6]; 6]>,
+    /// RMS distance of the bar's edge points from their limb lines, px.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub edge_rms_px: Option<f64>,
+    /// How many edge points the bar's measurement used.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub n_points: Option<u64>,
+    /// The bar's two limb lines (legcal's addition; the refinement needs them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub limbs: Option<Vec<LimbRecord>>,
 }
@@ -75,11 +91,18 @@ pub struct BarRecord {
 /// One limb line as written in `axes.json`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LimbRecord {
+    /// Unit normal of the limb's plane through the optical centre, camera frame: in undistorted
+    /// normalized coordinates the limb is `normal·(x, y, 1) = 0`, positive on the bar's side.
     #[serde(deserialize_with = "lenient_array")]
     pub normal: [f64; 3],
+    /// 3×3 covariance of `normal` (unitless; rank 2, ⊥ `normal`).
     pub cov: [[f64; 3]; 3],
+    /// First and last edge point used, projected on the line, undistorted normalized
+    /// coordinates.
     pub ends: [[f64; 2]; 2],
+    /// How many edge points the line was fitted to.
     pub n_points: u64,
+    /// RMS distance of those edge points from the line, px.
     #[serde(deserialize_with = "lenient_number")]
     pub rms_px: f64,
 }
@@ -87,22 +110,29 @@ pub struct LimbRecord {
 /// A checked limb line: the plane through the optical centre tangent to the bar.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LimbObservation {
-    /// Unit normal (camera frame), positive on the bar's side.
+    /// Unit normal (camera frame), positive on the bar's side: the limb is `normal·(x, y, 1) = 0`
+    /// in undistorted normalized coordinates.
     pub normal: Vector3<f64>,
-    /// Covariance of `normal` (rank 2, ⊥ `normal`).
+    /// Covariance of `normal` (unitless; rank 2, ⊥ `normal`).
     pub cov: Matrix3<f64>,
     /// First and last edge point projected on the line, undistorted normalized coordinates.
     pub ends: [Vector2<f64>; 2],
+    /// How many edge points the line was fitted to.
     pub n_points: u64,
+    /// RMS distance of those edge points from the line, px.
     pub rms_px: f64,
 }
 
 /// A checked photo: encoders, set, and the bars seen.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Photo {
+    /// The photo's path relative to the dataset folder (e.g. `legs/0001.png`).
     pub image: String,
+    /// Encoder readings `q1` … `q4`, m (from `legs.csv` when it was given to the check).
     pub q: [f64; 4],
+    /// The pose set (from `legs.csv` when it was given to the check).
     pub set: PoseSet,
+    /// The bars seen, each at most once.
     pub bars: Vec<BarObservation>,
 }
 
@@ -111,18 +141,22 @@ pub struct Photo {
 pub struct BarObservation {
     /// Which bar.
     pub bar: Bar,
-    /// Unit direction from base to plate, and the axis point nearest the optical centre.
+    /// The bar's axis, camera frame: unit direction from the base towards the plate, and the
+    /// file's `point` (meant to be the axis point nearest the optical centre; not checked).
     pub axis_in_cam: Line3,
-    /// Covariance of `(u, point)`, m² and unit².
+    /// 6×6 covariance over `(u, point)`: unitless in the `u` block, m in the cross terms, m² in
+    /// the `point` block.
     pub cov: Option<Matrix6<f64>>,
+    /// RMS distance of the bar's edge points from their limb lines, px.
     pub edge_rms_px: Option<f64>,
+    /// How many edge points the bar's measurement used.
     pub n_points: Option<u64>,
     /// The two limb lines, when the file has them.
     pub limbs: Option<[LimbObservation; 2]>,
 }
 
 impl Photo {
-    /// The observation of one bar, if it was seen.
+    /// The observation of leg `leg`'s (0-based) bar on `side`, if it was seen.
     pub fn bar(&self, leg: usize, side: Side) -> Option<&BarObservation> {
         self.bars.iter().find(|b| b.bar == Bar::new(leg, side))
     }
@@ -248,7 +282,7 @@ impl AxesFile {
         })
     }
 
-    /// Writes the JSON text.
+    /// The file's JSON text, pretty-printed (non-finite numbers as `null`).
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_default()
     }
@@ -392,7 +426,7 @@ impl AxesFile {
         Ok((photos, warnings))
     }
 
-    /// The file content for checked photos.
+    /// The file content for checked photos, stamped with `tool`.
     pub fn from_photos(photos: &[Photo], tool: Option<crate::ToolStamp>) -> AxesFile {
         AxesFile {
             photos: photos

@@ -16,33 +16,50 @@ use crate::{read_text, DatasetError, ToolStamp};
 /// Standard deviations of the intrinsics (px, and unitless for `dist`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct IntrinsicsStd {
+    /// Of `fx`, px.
     pub fx: f64,
+    /// Of `fy`, px.
     pub fy: f64,
+    /// Of `cx`, px.
     pub cx: f64,
+    /// Of `cy`, px.
     pub cy: f64,
+    /// Of each distortion coefficient, in the order of `dist` (unitless).
     pub dist: Vec<f64>,
 }
 
-/// The projection uncertainty (px) from the covariance (`docs/math/camera.md`).
+/// The projection uncertainty (px) from the covariance (`docs/math/camera.md`): at a pixel,
+/// `√λmax` of the covariance of the projection after the best aligning rotation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ProjectionUncertainty {
     /// Expected RMS difference to the true model over the area the boards covered.
     pub expected_rms_px: f64,
+    /// At the image centre, px.
     pub centre_px: f64,
+    /// The largest of the four edge midpoints', px.
     pub edges_px: f64,
+    /// The largest of the four image corners', px.
     pub corners_px: f64,
+    /// Fraction of the image (in 32-px cells) that holds a corner of a used view.
     pub covered_fraction: f64,
 }
 
-/// One photo's part in the calibration.
+/// One photo's part in the calibration (a photo where the board was found).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ViewRecord {
+    /// The photo (legcal writes its path from the photo folder's parent, e.g.
+    /// `camera/0001.png`).
     pub image: String,
+    /// Whether the view took part in the final calibration.
     pub used: bool,
+    /// RMS reprojection error of its corners at the final model, px; absent for a rejected view.
     #[serde(default)]
     pub rms_px: Option<f64>,
+    /// Largest reprojection error of its corners at the final model, px; absent for a rejected
+    /// view.
     #[serde(default)]
     pub worst_px: Option<f64>,
+    /// Why the view was rejected (with its RMS at the fit that rejected it), if it was.
     #[serde(default)]
     pub rejection: Option<String>,
 }
@@ -50,44 +67,66 @@ pub struct ViewRecord {
 /// A file not used, and why.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SkippedRecord {
+    /// The file.
     pub image: String,
+    /// Why it was not used (not an image, unreadable, no board found).
     pub reason: String,
 }
 
 /// The calibration board.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BoardRecord {
+    /// Inner corners `[columns, rows]`.
     pub inner_corners: [u32; 2],
+    /// Side of one square, m.
     pub square: f64,
 }
 
 /// The content of `camera.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CameraFile {
+    /// Image width, px.
     pub width: u32,
+    /// Image height, px.
     pub height: u32,
+    /// Focal length along x, px.
     pub fx: f64,
+    /// Focal length along y, px.
     pub fy: f64,
+    /// Principal point x, px (pixel `(0, 0)` is the centre of the top-left pixel).
     pub cx: f64,
+    /// Principal point y, px.
     pub cy: f64,
+    /// Distortion coefficients, OpenCV order `k1 k2 p1 p2 [k3 [k4 k5 k6]]` (4, 5 or 8).
     pub dist: Vec<f64>,
+    /// RMS reprojection error over the corners of the used views, px.
     pub rms_px: f64,
+    /// Standard deviation of each intrinsic.
     pub std: IntrinsicsStd,
+    /// Full covariance over `fx fy cx cy dist…`, row by row (px² in the `fx fy cx cy` block, px
+    /// in its cross terms with the distortion, unitless in the distortion block).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub covariance: Option<Vec<Vec<f64>>>,
+    /// The projection uncertainty this covariance implies.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub projection_uncertainty: Option<ProjectionUncertainty>,
+    /// The board the photos showed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub board: Option<BoardRecord>,
+    /// Every photo where the board was found: rejected first, then the used ones worst first.
     #[serde(default)]
     pub views: Vec<ViewRecord>,
+    /// Files not used, and why.
     #[serde(default)]
     pub skipped: Vec<SkippedRecord>,
+    /// Which program wrote the file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tool: Option<ToolStamp>,
 }
 
 impl CameraFile {
+    /// Reads `camera.json` and checks that its intrinsics make a camera (`fx`, `fy` positive,
+    /// the rest finite, 4, 5 or 8 coefficients, a covariance of the right shape).
     pub fn load(path: &Path) -> Result<CameraFile, DatasetError> {
         let text = read_text(path)?;
         let file: CameraFile = serde_json::from_str(&text).map_err(|e| DatasetError::Syntax {
@@ -170,6 +209,7 @@ impl CameraFile {
         }
     }
 
+    /// The file's JSON text, pretty-printed.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_default()
     }

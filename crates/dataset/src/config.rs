@@ -12,12 +12,17 @@ use crate::{read_text, DatasetError};
 /// The whole `i4.toml`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct I4Config {
+    /// `[prior]`: the a priori kinematic parameters (m), e.g. the design values.
     pub prior: Params,
+    /// `[legs]`: the observed bars.
     pub legs: LegsConfig,
+    /// `[calibration_board]`: the board photographed in `camera/`, when the file has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration_board: Option<BoardConfig>,
+    /// `[plate_board]`: a board fixed to plate part a and seen in the leg photos, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub plate_board: Option<BoardConfig>,
+    /// `[camera_prior]`: the rough camera placement, when the file has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera_prior: Option<CameraPrior>,
 }
@@ -36,20 +41,27 @@ pub struct LegsConfig {
 /// A checkerboard: inner corners `[columns, rows]` and the square size in metres.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BoardConfig {
+    /// Inner corners `[columns, rows]` (not squares); at least `[2, 2]`.
     pub inner_corners: [u32; 2],
+    /// Side of one square, m.
     pub square: f64,
 }
 
-/// `[camera_prior]`: where the camera roughly is, in the base frame.
+/// `[camera_prior]`: where the camera roughly is, in the base frame (tape-measure accuracy).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CameraPrior {
+    /// The optical centre, base frame, m.
     pub position: [f64; 3],
+    /// A point on the optical axis, base frame, m; differs from `position`.
     pub look_at: [f64; 3],
+    /// The base-frame direction that points to the top of the image (need be neither unit nor
+    /// perpendicular to the line of sight, but not along it).
     pub image_up: [f64; 3],
 }
 
 impl CameraPrior {
-    /// The rough `cam_from_base` this placement describes.
+    /// The rough `cam_from_base` this placement describes (`docs/dataset.md`, `[camera_prior]`);
+    /// `None` when `position == look_at` or `image_up` lies along the line of sight.
     pub fn cam_from_base(&self) -> Option<Isometry3<f64>> {
         cam_from_base_look_at(
             Point3::from(self.position),
@@ -72,6 +84,8 @@ impl LegsConfig {
         }
     }
 
+    /// The `[legs]` section of the model's leg geometry (its unit spacing directions as they
+    /// are).
     pub fn from_geometry(geometry: &LegGeometry) -> LegsConfig {
         LegsConfig {
             bar_radius: geometry.bar_radius,
@@ -82,7 +96,8 @@ impl LegsConfig {
 }
 
 impl I4Config {
-    /// Reads and checks `i4.toml`.
+    /// Reads and checks `i4.toml`: a TOML error is [`DatasetError::Syntax`], a value out of
+    /// range (`docs/dataset.md`) [`DatasetError::Invalid`] naming the key.
     pub fn load(path: &Path) -> Result<I4Config, DatasetError> {
         let text = read_text(path)?;
         let config: I4Config = toml::from_str(&text).map_err(|e| DatasetError::Syntax {
@@ -96,7 +111,7 @@ impl I4Config {
         Ok(config)
     }
 
-    /// The TOML text of this configuration.
+    /// The TOML text of this configuration (empty if it cannot be serialised).
     pub fn to_toml(&self) -> String {
         toml::to_string(self).unwrap_or_default()
     }

@@ -12,8 +12,9 @@ use crate::{read_text, DatasetError};
 /// Which pose set a photo belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum PoseSet {
-    /// Actuator `index + 1` held still (0-based index).
+    /// Actuator `index + 1` held still (0-based index): the step-1 sets `lock1` … `lock4`.
     Lock(usize),
+    /// `free`: no actuator held.
     Free,
 }
 
@@ -63,7 +64,9 @@ impl<'de> Deserialize<'de> for PoseSet {
 pub struct LegRow {
     /// Path of the photo relative to the dataset folder, as written (e.g. `legs/0001.png`).
     pub image: String,
+    /// Encoder readings `q1` … `q4` when the photo was taken, m.
     pub q: [f64; 4],
+    /// The pose set the photo belongs to.
     pub set: PoseSet,
 }
 

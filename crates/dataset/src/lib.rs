@@ -4,10 +4,15 @@
 //! - [`legs_csv`]: `legs.csv`, the encoder readings and pose set of each leg photo.
 //! - [`axes`]: `axes.json`, the bar axes the limb stage hands the identification.
 //! - [`params_file`]: `i4-params.json`, the identified parameters.
+//! - [`camera_file`]: `camera.json`, the calibrated intrinsics.
+//! - [`straightness_csv`]: `straightness.csv`, encoder readings along a straight ruler.
+//! - [`truth`]: `truth.json`, the ground truth of a synthetic set.
 //! - [`output`]: writing results without overwriting anything silently.
 //!
 //! Every error names the file, and the photo or line where there is one. Data that can still be
 //! used with care yields a [`Warning`] instead.
+
+#![warn(missing_docs)]
 
 pub mod axes;
 pub mod camera_file;
@@ -31,26 +36,53 @@ pub use truth::{isometry_of, matrix_of, TruthFile};
 /// Something wrong with a dataset file; the variants name the file and the photo or line.
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
+    /// A file could not be read.
     #[error("cannot read {path}: {source}")]
     Read {
+        /// The file.
         path: PathBuf,
+        /// Why.
         source: std::io::Error,
     },
+    /// A file (or its folder) could not be written.
     #[error("cannot write {path}: {source}")]
     Write {
+        /// The file.
         path: PathBuf,
+        /// Why.
         source: std::io::Error,
     },
+    /// An output exists and overwriting was refused (no `--force`).
     #[error("{path} exists; pass --force to overwrite it, or choose another output")]
-    WouldOverwrite { path: PathBuf },
+    WouldOverwrite {
+        /// The existing file.
+        path: PathBuf,
+    },
+    /// A file is not valid TOML or JSON, or not of the expected shape (a missing key, a wrong
+    /// type).
     #[error("{path}: {message}")]
-    Syntax { path: PathBuf, message: String },
+    Syntax {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message (with the line and column, where it gives them).
+        message: String,
+    },
+    /// A file parses but a value is out of range or inconsistent.
     #[error("{path}: {message}")]
-    Invalid { path: PathBuf, message: String },
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, naming the key or line.
+        message: String,
+    },
+    /// One photo's entry in a file is unusable.
     #[error("{path}: photo {image}: {message}")]
     InvalidPhoto {
+        /// The file.
         path: PathBuf,
+        /// The photo, as the file names it (e.g. `legs/0001.png`).
         image: String,
+        /// What is wrong, naming the bar where there is one.
         message: String,
     },
 }
@@ -60,10 +92,12 @@ pub enum DatasetError {
 pub struct Warning {
     /// The photo concerned, where there is one.
     pub image: Option<String>,
+    /// What is wrong and what was done about it.
     pub message: String,
 }
 
 impl Warning {
+    /// A warning about the photo `image`.
     pub fn photo(image: &str, message: impl Into<String>) -> Warning {
         Warning {
             image: Some(image.to_string()),
@@ -71,6 +105,7 @@ impl Warning {
         }
     }
 
+    /// A warning about no photo in particular.
     pub fn general(message: impl Into<String>) -> Warning {
         Warning {
             image: None,

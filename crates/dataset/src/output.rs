@@ -7,7 +7,9 @@ use crate::DatasetError;
 /// Whether an existing file may be replaced.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Overwrite {
+    /// An existing file is an error ([`DatasetError::WouldOverwrite`]): the default.
     Refuse,
+    /// An existing file is replaced (`--force`).
     Allow,
 }
 
@@ -22,8 +24,8 @@ pub fn check_writable(path: &Path, overwrite: Overwrite) -> Result<(), DatasetEr
     Ok(())
 }
 
-/// Writes `contents` to `path` (creating its folder), through a temporary file renamed into
-/// place so that a crash never leaves half a file.
+/// Writes `contents` to `path` (creating its folder), through a temporary file (`path` with
+/// `.partial` appended) renamed into place so that a crash never leaves half a file.
 pub fn write_file(path: &Path, contents: &str, overwrite: Overwrite) -> Result<(), DatasetError> {
     check_writable(path, overwrite)?;
     let write_error = |source| DatasetError::Write {

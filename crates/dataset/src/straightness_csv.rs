@@ -10,7 +10,8 @@ use crate::{read_text, DatasetError};
 
 const COLUMNS: [&str; 4] = ["q1", "q2", "q3", "q4"];
 
-/// Reads the file; errors name the file and line.
+/// Reads the file: the encoder readings of each row (m), at least 3 rows; errors name the file
+/// and line.
 pub fn load(path: &Path) -> Result<Vec<Joints>, DatasetError> {
     parse(&read_text(path)?, path)
 }

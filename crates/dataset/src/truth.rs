@@ -13,17 +13,24 @@ use crate::{read_text, DatasetError};
 /// The content of `truth.json`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct TruthFile {
+    /// The true parameters (m).
     pub params: Params,
-    /// Intrinsics of the camera that took the photos (absent for an axes-only set).
+    /// Intrinsics of the camera that took the photos, with `camera.json`'s keys, kept as
+    /// written and not checked (absent for an axes-only set).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera: Option<serde_json::Value>,
+    /// The true camera pose, 4×4 row-major: base frame → camera frame of every photo (m).
     pub cam_from_base: [[f64; 4]; 4],
+    /// The true `[legs]` (same keys and units as `i4.toml`).
     pub legs: LegsConfig,
+    /// 4×4 row-major, plate board frame → part-a frame (m), when the set has a plate board.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub plate_board_in_part_a: Option<[[f64; 4]; 4]>,
 }
 
 impl TruthFile {
+    /// Reads `truth.json`; only its shape is checked (a matrix becomes a transform through
+    /// [`isometry_of`]).
     pub fn load(path: &Path) -> Result<TruthFile, DatasetError> {
         let text = read_text(path)?;
         serde_json::from_str(&text).map_err(|e| DatasetError::Syntax {
@@ -32,6 +39,7 @@ impl TruthFile {
         })
     }
 
+    /// The file's JSON text, pretty-printed.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_default()
     }

@@ -23,10 +23,13 @@ use crate::Camera;
 /// How far two models project apart after the best rotation.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ModelComparison {
+    /// RMS over the grid of the pixel difference `|d(q)|`, px.
     pub rms_px: f64,
+    /// Largest `|d(q)|` over the grid, px.
     pub worst_px: f64,
     /// Angle of the aligning rotation, degrees.
     pub rotation_deg: f64,
+    /// Grid pixels compared (those that unproject in model a and project in model b).
     pub points: usize,
 }
 
@@ -103,6 +106,7 @@ pub fn covered_grid(
 /// The projection uncertainty at one pixel.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PixelUncertainty {
+    /// The query pixel, px.
     pub pixel: Vector2<f64>,
     /// `√λmax` of the 2×2 covariance of the projection, px.
     pub sigma_px: f64,
@@ -121,7 +125,9 @@ fn jacobians_at(camera: &Camera, q: Vector2<f64>) -> Option<(DMatrix<f64>, DMatr
 
 /// Projection uncertainty of `camera` with intrinsics covariance `covariance` (n × n, the
 /// layout of [`Camera::params`]) at each of `queries`, the rotation being fitted over `grid`.
-/// Returns the per-query uncertainty and `√(mean tr C_q)` over the grid.
+/// Returns the per-query uncertainty (queries that do not unproject are left out) and
+/// `√(mean tr C_q)` over the grid, px; `None` for a covariance of the wrong shape, fewer than
+/// two usable grid pixels, or a grid that does not determine the rotation.
 pub fn projection_uncertainty(
     camera: &Camera,
     covariance: &DMatrix<f64>,

@@ -12,12 +12,15 @@
 //! ```
 //!
 //! Pixel `(0, 0)` is the centre of the top-left pixel. [`Camera::unproject`] inverts the
-//! distortion by Newton's method to 1e-12 (normalised), far below OpenCV's `undistortPoints` with
-//! its default 5 fixed-point iterations. The distortion polynomial folds back outside the field
-//! of view (the radial map `r ↦ r R(r²)` stops increasing), so a point far outside the image can
-//! project inside it: [`Camera::project`] refuses points beyond the fold ([`Camera::valid_radius`]).
+//! distortion by Newton's method to a residual below 1e-14 (normalised), far below OpenCV's
+//! `undistortPoints` with its default 5 fixed-point iterations. The distortion polynomial folds
+//! back outside the field of view (the radial map `r ↦ r R(r²)` stops increasing), so a point
+//! far outside the image can project inside it: [`Camera::project`] refuses points beyond the
+//! fold ([`Camera::valid_radius`]).
 //!
 //! Not modelled: OpenCV's thin-prism (s1–s4) and tilted-sensor (τx, τy) terms.
+
+#![warn(missing_docs)]
 
 mod compare;
 
@@ -37,14 +40,20 @@ pub const PARAM_NAMES: [&str; 12] = [
     "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6",
 ];
 
-/// A calibrated camera: intrinsics plus the fold-back limit of its distortion.
+/// A camera's intrinsics (OpenCV's model above) plus the fold-back limit of its distortion.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Camera {
+    /// Image width, px.
     pub width: u32,
+    /// Image height, px.
     pub height: u32,
+    /// Focal length along x (image columns), px.
     pub fx: f64,
+    /// Focal length along y (image rows), px.
     pub fy: f64,
+    /// Principal point x, px (pixel `(0, 0)` is the centre of the top-left pixel).
     pub cx: f64,
+    /// Principal point y, px.
     pub cy: f64,
     /// `k1 k2 p1 p2 k3` or `k1 k2 p1 p2 k3 k4 k5 k6` (OpenCV's order).
     dist: Vec<f64>,
@@ -54,18 +63,27 @@ pub struct Camera {
 /// Why a camera cannot be built.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum LensError {
+    /// The distortion has another number of coefficients than 4, 5 or 8 (the number given).
     #[error("distortion must have 4, 5 or 8 coefficients (OpenCV order k1 k2 p1 p2 [k3 [k4 k5 k6]]), got {0}")]
     DistortionLength(usize),
+    /// The covariance is not `params × params`.
     #[error("the intrinsics' covariance is {rows}×{cols} for {params} intrinsics (fx fy cx cy and the distortion coefficients)")]
     CovarianceShape {
+        /// Its rows.
         rows: usize,
+        /// Its columns (the longest row, for a file's ragged rows).
         cols: usize,
+        /// The camera's number of intrinsics ([`param_count`]).
         params: usize,
     },
+    /// A focal length not positive, or an intrinsic not finite.
     #[error("intrinsic {name} = {value} is not usable: {reason}")]
     Intrinsic {
+        /// Which: `fx`, `fy`, `cx`, `cy` or `dist`.
         name: &'static str,
+        /// The value given.
         value: f64,
+        /// What is wrong with it.
         reason: &'static str,
     },
 }
@@ -77,8 +95,9 @@ pub enum LensError {
 pub struct CalibratedCamera {
     /// The intrinsics.
     pub camera: Camera,
-    /// Covariance of [`Camera::params`] (px², unitless for the distortion), in that order;
-    /// `None` when the intrinsics are taken as exact.
+    /// Covariance of [`Camera::params`], in that order (px² in the `fx fy cx cy` block, px in
+    /// its cross terms with the distortion, unitless in the distortion block); `None` when the
+    /// intrinsics are taken as exact.
     pub covariance: Option<DMatrix<f64>>,
 }
 
@@ -184,7 +203,8 @@ impl Camera {
         p
     }
 
-    /// The camera with parameters `params` (same layout as [`Camera::params`]).
+    /// The camera with parameters `params` (same layout as [`Camera::params`], same image
+    /// size); panics if `params` holds fewer than 4 values.
     pub fn with_params(&self, params: &[f64]) -> Result<Camera, LensError> {
         Camera::new(
             self.width,
@@ -197,7 +217,8 @@ impl Camera {
         )
     }
 
-    /// Normalised radius beyond which the radial distortion folds back (or `MAX_SEARCH_RADIUS`).
+    /// Undistorted normalised radius beyond which the radial distortion folds back (10, the
+    /// searched limit, when it does not fold before).
     pub fn valid_radius(&self) -> f64 {
         self.valid_radius
     }
@@ -236,7 +257,8 @@ impl Camera {
         MAX_SEARCH_RADIUS
     }
 
-    /// Distorted normalised coordinates and their Jacobian with respect to `(x, y)`.
+    /// Distorted normalised coordinates `(x″, y″)` of undistorted ones `(x, y)`, and the 2×2
+    /// Jacobian `∂(x″, y″)/∂(x, y)`.
     pub fn distort(&self, xy: Vector2<f64>) -> (Vector2<f64>, Matrix2<f64>) {
         let (x, y) = (xy.x, xy.y);
         let d = &self.dist;
@@ -283,12 +305,14 @@ impl Camera {
         j
     }
 
-    /// Whether normalised coordinates lie inside the distortion's valid region.
+    /// Whether undistorted normalised coordinates lie inside the distortion's valid region
+    /// (radius below [`Camera::valid_radius`]).
     pub fn in_valid_region(&self, xy: Vector2<f64>) -> bool {
         xy.norm() < self.valid_radius
     }
 
-    /// Pixel of a point in the camera frame; `None` behind the camera or beyond the fold.
+    /// Pixel of a point in the camera frame (m); `None` behind the camera (`z ≤ 0`) or beyond
+    /// the fold.
     pub fn project(&self, p_in_cam: &Point3<f64>) -> Option<Vector2<f64>> {
         if !(p_in_cam.z > 0.0) {
             return None;
@@ -304,8 +328,9 @@ impl Camera {
         ))
     }
 
-    /// Pixel, its Jacobian with respect to the point (2 × 3) and with respect to the
-    /// parameters of [`Camera::params`] (2 × n).
+    /// Pixel of a point in the camera frame, its Jacobian with respect to the point (2 × 3,
+    /// px/m) and with respect to the parameters of [`Camera::params`] (2 × n); `None` where
+    /// [`Camera::project`] is.
     pub fn project_with_jacobians(
         &self,
         p_in_cam: &Point3<f64>,
@@ -453,8 +478,8 @@ mod tests {
 
     #[test]
     fn points_beyond_the_fold_do_not_project() {
-        // k1 = −0.3 folds back at r ≈ 1.2: a point at 80° off axis must be refused, not mapped
-        // back into the image.
+        // k1 = −0.3 folds back at r ≈ 1.72 (60° off axis): a point at 79° off axis must be
+        // refused, not mapped back into the image.
         let camera = wide();
         assert!(
             camera.valid_radius() < 2.0,

@@ -29,6 +29,8 @@
 //! loops cannot follow, and the refinement can tell them apart. The derivation:
 //! `docs/math/refinement.md`.
 
+#![warn(missing_docs)]
+
 use std::collections::BTreeMap;
 
 use legcal_dataset::{LimbObservation, Photo};
@@ -38,7 +40,11 @@ use nalgebra::{DMatrix, DVector, Isometry3, Matrix2, Translation3, UnitQuaternio
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-/// The unknowns, in the order of the full vector.
+/// The unknowns, in the order of the full vector: the seven parameters (m, 0–6), the camera
+/// rotation vector applied on the left of the starting rotation (rad, 7–9) and translation of
+/// `cam_from_base` (m, 10–12), `radius_change` (m, 13), `edge_bias_px` (14), `focal_scale`
+/// (15), the principal point shift (px, 16–17), the intrinsics' principal modes (18–29). Only
+/// the estimated ones enter the solver.
 pub const UNKNOWN_NAMES: [&str; FULL] = [
     "H",
     "q02",
@@ -115,7 +121,9 @@ pub enum Intrinsics {
     /// unknowns are the prior's principal modes (`δθ = V Λ^½ z`, `z ~ N(0, I)`), acting on the
     /// measured end points through `∂x/∂θ` of the undistortion.
     Prior {
+        /// The board calibration's camera: the prior's mean.
         camera: legcal_lens::Camera,
+        /// Covariance of its [`legcal_lens::Camera::params`] (n × n, at most [`MAX_MODES`]).
         covariance: DMatrix<f64>,
     },
     /// Focal scale and principal point estimated from the leg photos alone (distortion held).
@@ -154,11 +162,16 @@ pub const CRB_SIGMA_PX: f64 = 0.1;
 /// What to estimate and how.
 #[derive(Clone, Debug)]
 pub struct Options {
+    /// The bars as `i4.toml`'s `[legs]` gives them: a priori radius, half spacings, spacing
+    /// directions (base frame).
     pub legs: LegGeometry,
     /// The calibrated focal length (px) that turns normalized coordinates into pixels.
     pub focal_px: f64,
+    /// How the intrinsics are treated.
     pub intrinsics: Intrinsics,
+    /// Estimate `radius_change` (else the bars keep `legs.bar_radius`).
     pub estimate_radius: bool,
+    /// Estimate `edge_bias_px` (else 0).
     pub estimate_edge_bias: bool,
     /// Huber threshold on a limb's whitened residual norm, in robust standard deviations;
     /// `None` for plain least squares.
@@ -185,34 +198,65 @@ impl Options {
 /// Why the refinement cannot run.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum RefineError {
+    /// No photo has a bar with its limb lines.
     #[error("no bar carries its limb lines (\"limbs\" in axes.json): the refinement weighs the limb lines; measure the photos with `legcal legs`")]
     NoLimbLines,
+    /// Fewer limb lines than unknowns.
     #[error("{limbs} limb lines for {unknowns} unknowns: too few to refine")]
-    TooFewLimbs { limbs: usize, unknowns: usize },
+    TooFewLimbs {
+        /// Limb lines usable.
+        limbs: usize,
+        /// Unknowns estimated.
+        unknowns: usize,
+    },
+    /// The starting point places no photo with limb lines.
     #[error("the starting parameters cannot place the plate for any photo: {reason}")]
-    NoPose { reason: String },
+    NoPose {
+        /// Why the last such photo could not be placed.
+        reason: String,
+    },
+    /// The photos do not determine every unknown.
     #[error("the information matrix is singular: {which} cannot be told apart from the rest with these photos")]
-    Singular { which: String },
+    Singular {
+        /// The unknown ([`UNKNOWN_NAMES`]) that weighs most in the undetermined direction.
+        which: String,
+    },
+    /// The [`Intrinsics::Prior`] covariance is of the wrong shape or not finite.
     #[error("the intrinsics' covariance is unusable ({reason}); refine with the intrinsics held or free")]
-    IntrinsicsCovariance { reason: String },
+    IntrinsicsCovariance {
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A solve ended without a usable estimate.
     #[error("the refinement did not converge ({termination})")]
-    NotConverged { termination: String },
+    NotConverged {
+        /// The solver's termination reason.
+        termination: String,
+    },
 }
 
 /// The starting point (the four steps).
 #[derive(Clone, Copy, Debug)]
 pub struct Start {
+    /// The seven parameters (m).
     pub params: Params,
+    /// The camera pose: base frame → camera frame.
     pub cam_from_base: Isometry3<f64>,
 }
 
 /// One unknown's estimate, standard deviation and Cramér–Rao bounds.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Unknown {
+    /// Its name ([`UNKNOWN_NAMES`], or an intrinsic's in [`Refined::intrinsics_change`]).
     pub name: String,
+    /// The estimate, in the unknown's unit: m for the parameters, `cam_t_*` and
+    /// `radius_change`; rad for `cam_rot_*` (the rotation vector applied on the left of the
+    /// starting rotation); px for `edge_bias_px` and the shifts; unitless for `focal_scale`
+    /// and the standard-normal `camera_mode_*`.
     pub value: f64,
+    /// Its standard deviation (same unit).
     pub std: f64,
-    /// Bound with every nuisance unknown estimated.
+    /// Bound with every nuisance unknown estimated (NaN in [`Refined::intrinsics_change`]).
     pub crb: f64,
     /// Bound with the nuisance unknowns held at their estimates (kinematics and pose only).
     pub crb_nuisance_held: Option<f64>,
@@ -221,6 +265,7 @@ pub struct Unknown {
 /// One limb line's residual at the estimate.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LimbResidual {
+    /// The photo.
     pub image: String,
     /// The bar (`leg` 1-based and `side` ±1 in the file).
     #[serde(flatten)]
@@ -230,7 +275,8 @@ pub struct LimbResidual {
     /// Signed distances of the measured end points from the predicted line (px, positive
     /// towards the bar).
     pub ends_px: [f64; 2],
-    /// Norm of the whitened residuals (units of the limb's own standard deviation).
+    /// Norm of the two whitened residuals before weighting (units of the limb's own standard
+    /// deviation).
     pub normalized: f64,
     /// Huber weight (1 = not down-weighted, 0 = left out as an outlier).
     pub weight: f64,
@@ -239,9 +285,13 @@ pub struct LimbResidual {
 /// One photo's residuals.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PhotoResidual {
+    /// The photo.
     pub image: String,
+    /// Its limb lines in the refinement.
     pub limbs: usize,
+    /// RMS of its limbs' end distances (two per limb, unweighted, outliers included), px.
     pub rms_px: f64,
+    /// Largest end distance, px.
     pub worst_px: f64,
     /// Limbs whose Huber weight fell below 1.
     pub downweighted: usize,
@@ -250,35 +300,46 @@ pub struct PhotoResidual {
 /// The refined estimate and its report.
 #[derive(Clone, Debug)]
 pub struct Refined {
+    /// The seven parameters (m).
     pub params: Params,
+    /// The camera pose: base frame → camera frame.
     pub cam_from_base: Isometry3<f64>,
-    /// Effective bar radius (m), edge bias (px), focal scale, principal point shift (px).
+    /// Effective bar radius, m: `legs.bar_radius` plus `radius_change`.
     pub radius_m: f64,
+    /// Edge bias, px, positive outwards (0 when not estimated).
     pub edge_bias_px: f64,
+    /// `κ` of `f_true = f·(1 + κ)` (with a prior: the mean of `fx`'s and `fy`'s relative
+    /// changes; 0 when the intrinsics are held).
     pub focal_scale: f64,
     /// Its standard deviation (`None` when the intrinsics are held).
     pub focal_scale_std: Option<f64>,
+    /// Principal point shift `(cx, cy)`, px, true minus calibrated (0 when held).
     pub principal_shift_px: [f64; 2],
     /// With [`Intrinsics::Prior`]: the change of each intrinsic (`fx`, `fy`, `cx`, `cy` px,
     /// then the distortion coefficients) from the board calibration, with its std (`crb` NaN).
     pub intrinsics_change: Vec<Unknown>,
     /// Every estimated unknown (names as [`UNKNOWN_NAMES`]).
     pub unknowns: Vec<Unknown>,
-    /// Standard deviations and Cramér–Rao bounds of the seven parameters (m).
+    /// Standard deviations of the seven parameters (m).
     pub std: Params,
+    /// Their Cramér–Rao bounds for edge points of `crb_sigma_px`, nuisance unknowns estimated
+    /// (m).
     pub crb: Params,
+    /// The same with the nuisance unknowns held (m).
     pub crb_nuisance_held: Params,
     /// χ² of the limb residuals over its degrees of freedom (1 when the limb covariances are
     /// right).
     pub variance_factor: f64,
+    /// Every limb line's residual at the estimate.
     pub limbs: Vec<LimbResidual>,
-    /// Worst first.
+    /// Per-photo residuals, worst RMS first.
     pub photos: Vec<PhotoResidual>,
     /// Photos left out because the starting parameters cannot place their plate.
     pub photos_left_out: Vec<String>,
-    /// The last solve.
+    /// The solver's report of the last reweighted pass.
     pub report: Report,
-    /// Covariance over the estimated unknowns (the order of `unknowns`).
+    /// Covariance over the estimated unknowns (the order of `unknowns`; the limb part scaled
+    /// by `variance_factor` when it exceeds 1).
     pub covariance: DMatrix<f64>,
 }
 
