@@ -38,7 +38,9 @@ pub struct ProjectionUncertainty {
     pub centre_px: f64,
     /// The largest of the four edge midpoints', px.
     pub edges_px: f64,
-    /// The largest of the four image corners', px.
+    /// The largest of the four image corners', px (NaN, `null` in the file, where no corner
+    /// unprojects).
+    #[serde(deserialize_with = "crate::axes::lenient_number")]
     pub corners_px: f64,
     /// Fraction of the image (in 32-px cells) that holds a corner of a used view.
     pub covered_fraction: f64,
@@ -212,5 +214,29 @@ impl CameraFile {
     /// The file's JSON text, pretty-printed.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A camera whose image corners do not unproject has NaN corner uncertainty, written null.
+    #[test]
+    fn a_camera_json_with_a_null_corner_uncertainty_loads() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("camera.json");
+        std::fs::write(
+            &path,
+            r#"{"width": 1024, "height": 768, "fx": 780.0, "fy": 780.0, "cx": 515.3, "cy": 380.2,
+                "dist": [-0.3, 0.1, 0.0005, -0.0003, -0.015], "rms_px": 0.03,
+                "std": {"fx": 0.1, "fy": 0.1, "cx": 0.1, "cy": 0.1, "dist": [0, 0, 0, 0, 0]},
+                "projection_uncertainty": {"expected_rms_px": 0.01, "centre_px": 0.01,
+                  "edges_px": 0.02, "corners_px": null, "covered_fraction": 0.5}}"#,
+        )
+        .unwrap();
+        let file = CameraFile::load(&path).unwrap();
+        let corners = file.projection_uncertainty.unwrap().corners_px;
+        assert!(corners.is_nan(), "{corners}");
     }
 }
