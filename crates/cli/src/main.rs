@@ -168,6 +168,23 @@ impl legcal_pipeline::Observer for Progress {
     }
 }
 
+/// The error and its causes, "a: b: c", leaving out a cause whose text the message already
+/// holds (the errors that quote their source would otherwise print it twice).
+fn message_of(error: &anyhow::Error) -> String {
+    let mut message = String::new();
+    for cause in error.chain() {
+        let text = cause.to_string();
+        if message.contains(&text) {
+            continue;
+        }
+        if !message.is_empty() {
+            message.push_str(": ");
+        }
+        message.push_str(&text);
+    }
+    message
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     transaction::exit_cleanly_on_signals();
@@ -183,7 +200,7 @@ fn main() -> ExitCode {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,
         Ok(Outcome::GateFailed) => ExitCode::from(1),
         Err(error) => {
-            eprintln!("error: {error:#}");
+            eprintln!("error: {}", message_of(&error));
             ExitCode::from(2)
         }
     }

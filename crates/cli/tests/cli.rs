@@ -152,3 +152,23 @@ fn a_lock_set_that_is_not_locked_names_the_photo() {
         "{stderr}"
     );
 }
+
+#[test]
+fn an_os_error_is_printed_once() {
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/../../calib-data/sample");
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing-camera.json");
+    let out = dir.path().join("axes.json");
+    let run = legcal(&[
+        "legs",
+        sample,
+        "--camera",
+        missing.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let message = text(&run.stderr);
+    assert_eq!(run.status.code(), Some(2), "{message}");
+    assert!(message.contains("missing-camera.json"), "{message}");
+    assert_eq!(message.matches("(os error 2)").count(), 1, "{message}");
+}
