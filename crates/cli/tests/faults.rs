@@ -335,3 +335,65 @@ fn outputs_are_the_same_with_one_thread_and_two() {
         "1 and 2 threads gave different outputs"
     );
 }
+
+/// Runs `script` with `sh` in a mount namespace of its own (the tests run as root, as CI
+/// does); `$LEGCAL` is the binary, `$RUN` the run's arguments but `--out`.
+fn in_mount_namespace(workspace: &Workspace, script: &str) -> std::process::Output {
+    let mut args = workspace.run_args();
+    let out = args.iter().position(|a| a == "--out").unwrap();
+    args.drain(out..out + 2);
+    Command::new("unshare")
+        .args(["-m", "sh", "-c", script])
+        .env("LEGCAL", env!("CARGO_BIN_EXE_legcal"))
+        .env("RUN", args.join(" "))
+        .env("W", workspace.dir.path().join("mnt"))
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn an_output_that_cannot_be_written_is_found_before_the_work() {
+    let (workspace, before) = Workspace::with_outputs();
+    std::fs::create_dir_all(workspace.dir.path().join("mnt")).unwrap();
+    // The workspace's folder read-only (a bind mount), then a forced run into it.
+    let script = r#"mount --bind "$W/.." "$W/.." && mount -o remount,ro,bind "$W/.." "$W/.." &&
+        $LEGCAL $RUN --out "$W/../out"; echo "exit $?""#;
+    let result = in_mount_namespace(&workspace, script);
+    let (stdout, stderr) = (text(&result.stdout), text(&result.stderr));
+    assert!(stdout.contains("exit 2"), "{stdout}\n{stderr}");
+    assert!(stderr.contains("Read-only file system"), "{stderr}");
+    assert!(
+        !stderr.contains("legs:"),
+        "refused before the photos were measured: {stderr}"
+    );
+    assert!(workspace.snapshot() == before);
+}
+
+#[test]
+fn a_full_disk_leaves_the_previous_outputs_and_no_debris() {
+    let workspace = Workspace::new();
+    std::fs::create_dir_all(workspace.dir.path().join("mnt")).unwrap();
+    // A 2 MiB file system: one run's outputs (1.4 MB, axes.json most of it) fit, a second
+    // beside them does not.
+    let script = r#"mount -t tmpfs -o size=2m none "$W" &&
+        $LEGCAL $RUN --out "$W/out" > /dev/null 2>&1; echo "first $?";
+        sums=$(cat "$W"/out/* | md5sum);
+        $LEGCAL $RUN --out "$W/out"; echo "second $?";
+        [ "$sums" = "$(cat "$W"/out/* | md5sum)" ] && echo same;
+        ls -A "$W""#;
+    let result = in_mount_namespace(&workspace, script);
+    let (stdout, stderr) = (text(&result.stdout), text(&result.stderr));
+    assert!(stdout.contains("first 0"), "{stdout}\n{stderr}");
+    assert!(stdout.contains("second 2"), "{stdout}\n{stderr}");
+    assert!(stderr.contains("No space left on device"), "{stderr}");
+    assert!(
+        stdout.contains("same"),
+        "the previous outputs changed: {stdout}"
+    );
+    let listing: Vec<&str> = stdout
+        .lines()
+        .skip_while(|l| *l != "same")
+        .skip(1)
+        .collect();
+    assert_eq!(listing, ["out"], "debris beside the output: {stdout}");
+}
