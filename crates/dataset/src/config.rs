@@ -38,6 +38,20 @@ pub struct LegsConfig {
     pub bar_spacing_dir: [[f64; 3]; 4],
 }
 
+/// A value as a message shows it: plain, or in exponent form when very large or small.
+fn number(value: f64) -> String {
+    if value != 0.0 && !(1e-4..1e6).contains(&value.abs()) {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
+    }
+}
+
+/// The bar radii i4.toml accepts (m): a value outside is a unit mistake, not a robot.
+pub const BAR_RADIUS_RANGE_M: (f64, f64) = (5e-4, 0.5);
+/// The board square sizes i4.toml accepts (m).
+pub const BOARD_SQUARE_RANGE_M: (f64, f64) = (1e-3, 1.0);
+
 /// A checkerboard: inner corners `[columns, rows]` and the square size in metres.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BoardConfig {
@@ -116,13 +130,15 @@ impl I4Config {
         toml::to_string(self).unwrap_or_default()
     }
 
+    /// Checks every value against its physical sense; the message names the key and the range.
     fn validate(&self) -> Result<(), String> {
         self.prior.validate().map_err(|e| format!("[prior]: {e}"))?;
         let legs = &self.legs;
-        if !(legs.bar_radius > 0.0 && legs.bar_radius.is_finite()) {
+        let (low, high) = BAR_RADIUS_RANGE_M;
+        if !(legs.bar_radius >= low && legs.bar_radius <= high) {
             return Err(format!(
-                "[legs] bar_radius = {} must be a positive length in metres",
-                legs.bar_radius
+                "[legs] bar_radius = {} m is outside {low} – {high} m (a bar's radius in metres: 0.008 for a 16 mm bar)",
+                number(legs.bar_radius)
             ));
         }
         for j in 0..4 {
@@ -147,10 +163,17 @@ impl I4Config {
             ("plate_board", &self.plate_board),
         ] {
             if let Some(board) = board {
-                if board.inner_corners.iter().any(|&n| n < 2) || !(board.square > 0.0) {
+                if board.inner_corners.iter().any(|&n| n < 2) {
                     return Err(format!(
-                        "[{name}] needs at least 2×2 inner corners and a positive square size, got {:?} and {}",
-                        board.inner_corners, board.square
+                        "[{name}] needs at least 2×2 inner corners, got {:?}",
+                        board.inner_corners
+                    ));
+                }
+                let (low, high) = BOARD_SQUARE_RANGE_M;
+                if !(board.square >= low && board.square <= high) {
+                    return Err(format!(
+                        "[{name}] square = {} m is outside {low} – {high} m (the side of one square in metres: 0.025 for 25 mm)",
+                        number(board.square)
                     ));
                 }
             }
@@ -220,6 +243,22 @@ image_up = [1, 0, 0]
             message.contains("i4.toml") && message.contains("bar_radius"),
             "{message}"
         );
+        for (radius, shown) in [
+            ("1e300", "1e300"),
+            ("8.0", "8"),
+            ("0.0001", "0.0001"),
+            ("nan", "NaN"),
+        ] {
+            let text = EXAMPLE.replace("bar_radius = 0.008", &format!("bar_radius = {radius}"));
+            let message = load_str(&text).unwrap_err().to_string();
+            assert!(
+                message.contains(&format!("bar_radius = {shown} m is outside 0.0005 – 0.5 m")),
+                "{message}"
+            );
+        }
+        let text = EXAMPLE.replace("square = 0.025", "square = 25");
+        let message = load_str(&text).unwrap_err().to_string();
+        assert!(message.contains("square = 25 m is outside"), "{message}");
         let text = EXAMPLE.replace("L = 1.0010\n", "");
         let message = load_str(&text).unwrap_err().to_string();
         assert!(message.contains("missing field `L`"), "{message}");
