@@ -9,8 +9,8 @@ use legcal_dataset::output::{check_writable, write_file};
 use legcal_dataset::I4Config;
 use legcal_pipeline::camera;
 
-use crate::transaction::Transaction;
 use crate::{overwrite_of, Outcome, Progress};
+use legcal_dataset::transaction::Transaction;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {

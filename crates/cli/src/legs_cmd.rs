@@ -10,8 +10,8 @@ use legcal_dataset::{AxesFile, ToolStamp};
 use legcal_pipeline::look::{self, scale_covariances};
 use legcal_pipeline::{camera, Inputs, IntrinsicsMode, Refiner, Stages};
 
-use crate::transaction::Transaction;
 use crate::{overwrite_of, Outcome, Progress};
+use legcal_dataset::transaction::Transaction;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {

@@ -7,9 +7,9 @@ mod camera_cmd;
 mod identify_cmd;
 mod legs_cmd;
 mod run_cmd;
+mod signals;
 mod simulate_cmd;
 mod synth_cmd;
-mod transaction;
 
 use std::process::ExitCode;
 use std::sync::Mutex;
@@ -187,7 +187,7 @@ fn message_of(error: &anyhow::Error) -> String {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    transaction::exit_cleanly_on_signals();
+    signals::exit_cleanly_on_signals();
     let result = match cli.command {
         Command::Run(args) => run_cmd::run(&args),
         Command::Camera(args) => camera_cmd::run_command(&args),

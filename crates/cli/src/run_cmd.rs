@@ -10,8 +10,8 @@ use legcal_pipeline::{
     CameraSource, Inputs, IntrinsicsMode, PipelineError, RunOptions, RunResult, Truth,
 };
 
-use crate::transaction::Transaction;
 use crate::{Outcome, Progress};
+use legcal_dataset::transaction::Transaction;
 
 /// The dataset `legcal run` uses when none is named.
 pub const SAMPLE_DATASET: &str = "calib-data/sample";

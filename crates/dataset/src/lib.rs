@@ -8,6 +8,7 @@
 //! - [`straightness_csv`]: `straightness.csv`, encoder readings along a straight ruler.
 //! - [`truth`]: `truth.json`, the ground truth of a synthetic set.
 //! - [`output`]: writing results without overwriting anything silently.
+//! - [`transaction`]: a command's outputs all or none: staging, lock, commit.
 //!
 //! Every error names the file, and the photo or line where there is one. Data that can still be
 //! used with care yields a [`Warning`] instead.
@@ -21,6 +22,7 @@ pub mod legs_csv;
 pub mod output;
 pub mod params_file;
 pub mod straightness_csv;
+pub mod transaction;
 pub mod truth;
 
 use std::fmt;
@@ -52,6 +54,10 @@ pub enum DatasetError {
         /// Why.
         source: std::io::Error,
     },
+    /// An output cannot be written as a transaction (locked by another command, not
+    /// writable, …); the message names it and says what to do.
+    #[error("{0}")]
+    Output(String),
     /// An output exists and overwriting was refused (no `--force`).
     #[error("{path} exists; pass --force to overwrite it, or choose another output")]
     WouldOverwrite {

@@ -12,11 +12,19 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use anyhow::{bail, Context, Result};
+use crate::DatasetError;
 
-/// What an interrupted process must remove: the staging folder and the lock of the
+/// The result of the transaction's steps.
+type Result<T> = std::result::Result<T, DatasetError>;
+
+/// An I/O error as an output error: `what` (naming the path), then the error.
+fn io(what: String) -> impl FnOnce(std::io::Error) -> DatasetError {
+    move |e| DatasetError::Output(format!("{what}: {e}"))
+}
+
+/// What an interrupted process must remove (the signal handler of the command takes it): the staging folder and the lock of the
 /// transaction in progress. The commit holds the mutex while it moves files.
-static IN_PROGRESS: Mutex<Option<(PathBuf, PathBuf)>> = Mutex::new(None);
+pub static IN_PROGRESS: Mutex<Option<(PathBuf, PathBuf)>> = Mutex::new(None);
 
 /// What is written.
 enum Target {
@@ -36,9 +44,9 @@ pub struct Transaction {
 
 /// `.NAME.SUFFIX` beside `path`.
 fn beside(path: &Path, suffix: &str) -> Result<PathBuf> {
-    let name = path
-        .file_name()
-        .with_context(|| format!("{}: not a file or folder name", path.display()))?;
+    let name = path.file_name().ok_or_else(|| {
+        DatasetError::Output(format!("{}: not a file or folder name", path.display()))
+    })?;
     let parent = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -56,7 +64,7 @@ fn take_lock(destination: &Path) -> Result<PathBuf> {
     let lock = beside(destination, "lock")?;
     if let Some(parent) = lock.parent() {
         std::fs::create_dir_all(parent)
-            .with_context(|| format!("cannot create {}", parent.display()))?;
+            .map_err(io(format!("cannot create {}", parent.display())))?;
     }
     let now = SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -66,7 +74,7 @@ fn take_lock(destination: &Path) -> Result<PathBuf> {
         match std::fs::File::create_new(&lock) {
             Ok(_) => {
                 std::fs::write(&lock, &content)
-                    .with_context(|| format!("cannot write {}", lock.display()))?;
+                    .map_err(io(format!("cannot write {}", lock.display())))?;
                 return Ok(lock);
             }
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
@@ -75,12 +83,12 @@ fn take_lock(destination: &Path) -> Result<PathBuf> {
                 let pid = words.next().and_then(|p| p.parse::<u32>().ok());
                 let since = words.next().and_then(|t| t.parse::<u64>().ok());
                 match pid {
-                    Some(pid) if running(pid) => bail!(
+                    Some(pid) if running(pid) => return Err(DatasetError::Output(format!(
                         "{} is being written by another legcal (pid {pid}, for {} s; its lock is {}): wait for it, or choose another output",
                         destination.display(),
                         since.map_or(0, |t| now.saturating_sub(t)),
                         lock.display()
-                    ),
+                    ))),
                     _ => {
                         eprintln!(
                             "note: {} was left by a legcal that no longer runs{}; taken over",
@@ -88,22 +96,23 @@ fn take_lock(destination: &Path) -> Result<PathBuf> {
                             pid.map_or(String::new(), |p| format!(" (pid {p})"))
                         );
                         std::fs::remove_file(&lock)
-                            .with_context(|| format!("cannot remove {}", lock.display()))?;
+                            .map_err(io(format!("cannot remove {}", lock.display())))?;
                     }
                 }
             }
             Err(e) => {
-                return Err(e).with_context(|| {
-                    format!(
-                        "cannot write beside {} (the lock {})",
-                        destination.display(),
-                        lock.display()
-                    )
-                })
+                return Err(io(format!(
+                    "cannot write beside {} (the lock {})",
+                    destination.display(),
+                    lock.display()
+                ))(e))
             }
         }
     }
-    bail!("cannot take the lock {}", lock.display())
+    Err(DatasetError::Output(format!(
+        "cannot take the lock {}",
+        lock.display()
+    )))
 }
 
 /// Removes the staging folders and old copies beside `destination` that commands which no
@@ -154,7 +163,10 @@ impl Transaction {
     /// Outputs that are the files `files` (the first one names the lock and the staging
     /// folder).
     pub fn files(files: &[PathBuf]) -> Result<Transaction> {
-        let first = files.first().context("no output file")?.clone();
+        let first = files
+            .first()
+            .ok_or_else(|| DatasetError::Output("no output file".to_string()))?
+            .clone();
         Transaction::begin(Target::Files(files.to_vec()), &first)
     }
 
@@ -163,7 +175,7 @@ impl Transaction {
         remove_debris(destination);
         let staging = beside(destination, &format!("staging-{}", std::process::id()))?;
         let result = std::fs::create_dir_all(&staging)
-            .with_context(|| format!("cannot write beside {}", destination.display()));
+            .map_err(io(format!("cannot write beside {}", destination.display())));
         if let Err(e) = result {
             let _ = std::fs::remove_file(&lock);
             return Err(e);
@@ -206,10 +218,10 @@ impl Transaction {
                 }
                 if let Some(parent) = file.parent().filter(|p| !p.as_os_str().is_empty()) {
                     std::fs::create_dir_all(parent)
-                        .with_context(|| format!("cannot create {}", parent.display()))?;
+                        .map_err(io(format!("cannot create {}", parent.display())))?;
                 }
                 std::fs::rename(&staged, file)
-                    .with_context(|| format!("cannot move {} into place", file.display()))
+                    .map_err(io(format!("cannot move {} into place", file.display())))
             }),
         };
         if moved.is_ok() {
@@ -228,13 +240,15 @@ impl Transaction {
         let had_old = folder.exists();
         if had_old {
             std::fs::rename(folder, &old)
-                .with_context(|| format!("cannot move {} aside", folder.display()))?;
+                .map_err(io(format!("cannot move {} aside", folder.display())))?;
         }
         if let Err(e) = std::fs::rename(&self.staging, folder) {
             if had_old {
                 let _ = std::fs::rename(&old, folder);
             }
-            return Err(e).with_context(|| format!("cannot move the new {} in", folder.display()));
+            return Err(io(format!("cannot move the new {} in", folder.display()))(
+                e,
+            ));
         }
         if had_old {
             let _ = std::fs::remove_dir_all(&old);
@@ -255,38 +269,4 @@ impl Drop for Transaction {
             }
         }
     }
-}
-
-/// On SIGINT or SIGTERM: the transaction in progress removed, exit code 128 + the signal
-/// (130, 143), as other Unix tools.
-pub fn exit_cleanly_on_signals() {
-    use signal_hook::consts::{SIGINT, SIGTERM};
-    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) else {
-        return;
-    };
-    std::thread::spawn(move || {
-        if let Some(signal) = signals.forever().next() {
-            let name = if signal == SIGINT {
-                "SIGINT"
-            } else {
-                "SIGTERM"
-            };
-            // Waits for a commit in progress; then nothing is half-written.
-            let guard = IN_PROGRESS.lock();
-            let cleaned = match guard {
-                Ok(mut slot) => slot.take().map(|(staging, lock)| {
-                    let _ = std::fs::remove_dir_all(staging);
-                    let _ = std::fs::remove_file(lock);
-                }),
-                Err(_) => None,
-            };
-            let what = if cleaned.is_some() {
-                "; nothing was written, earlier outputs are as they were"
-            } else {
-                ""
-            };
-            eprintln!("interrupted by {name}{what}");
-            std::process::exit(128 + signal);
-        }
-    });
 }
