@@ -86,7 +86,8 @@ pub fn run_command(args: &Args) -> Result<Outcome> {
     check_writable(&args.out, overwrite)?;
     check_writable(&yaml_path, overwrite)?;
     let board = board_of(args)?;
-    let transaction = Transaction::files(&[args.out.clone(), yaml_path.clone()])?;
+    let transaction =
+        crate::transaction(Transaction::files(&[args.out.clone(), yaml_path.clone()]))?;
     let stage = camera::calibrate(&args.folder, &board, args.rational, &Progress::new())?;
     let file = &stage.file;
     write_file(&transaction.staged(&args.out), &file.to_json(), overwrite)?;

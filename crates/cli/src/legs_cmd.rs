@@ -44,7 +44,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
     check_writable(&args.out, overwrite)?;
     let inputs = Inputs::load(&args.dataset)?;
     inputs.check_photo_paths(args.allow_outside_dataset)?;
-    let transaction = Transaction::files(std::slice::from_ref(&args.out))?;
+    let transaction = crate::transaction(Transaction::files(std::slice::from_ref(&args.out)))?;
     let camera = camera::load(&args.camera)?;
     let overlays = args.overlays.as_deref().map(|dir| (dir, "png"));
     let prior = look::prior_of(&inputs)?;

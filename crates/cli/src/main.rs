@@ -85,6 +85,18 @@ impl Outcome {
     }
 }
 
+/// Begins writing `outputs` as a transaction; its notes (a stale lock taken over, debris
+/// removed) on stderr.
+pub fn transaction(
+    outputs: Result<legcal_dataset::transaction::Transaction, legcal_dataset::DatasetError>,
+) -> anyhow::Result<legcal_dataset::transaction::Transaction> {
+    let transaction = outputs?;
+    for note in &transaction.notes {
+        eprintln!("note: {note}");
+    }
+    Ok(transaction)
+}
+
 /// `--force` as the file writers' policy.
 pub fn overwrite_of(force: bool) -> Overwrite {
     if force {

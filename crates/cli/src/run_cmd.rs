@@ -163,7 +163,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
         legcal_pipeline::camera::calibration_board(&inputs)?;
     }
     // Everything is written into a staging folder beside --out, moved into place at the end.
-    let transaction = Transaction::folder(&out_dir)?;
+    let transaction = crate::transaction(Transaction::folder(&out_dir))?;
     let staged = Outputs::in_dir(transaction.dir().to_path_buf());
     let options = RunOptions {
         camera: camera_source,

@@ -5,8 +5,9 @@
 //! previous outputs are untouched. A lock file beside the destination (`.NAME.lock`, holding
 //! the pid and the start time) refuses a second command on the same destination; one left by a
 //! killed command (its pid no longer runs) is taken over, and so is its staging folder, each
-//! said on stderr. SIGINT and SIGTERM remove the staging folder and the lock and exit with 130
-//! and 143; a signal during the commit waits for it to finish.
+//! said in [`Transaction::notes`]. [`IN_PROGRESS`] names what a signal handler must remove
+//! (the CLI's exits 130 or 143 after SIGINT or SIGTERM); the commit holds it while it moves
+//! files, so a signal during the commit waits for it to finish.
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -40,6 +41,8 @@ pub struct Transaction {
     staging: PathBuf,
     lock: PathBuf,
     done: bool,
+    /// What was found and cleaned up when it began (a stale lock, debris), as sentences.
+    pub notes: Vec<String>,
 }
 
 /// `.NAME.SUFFIX` beside `path`.
@@ -60,7 +63,7 @@ fn running(pid: u32) -> bool {
 }
 
 /// Takes the lock beside `destination`, or says who holds it.
-fn take_lock(destination: &Path) -> Result<PathBuf> {
+fn take_lock(destination: &Path, notes: &mut Vec<String>) -> Result<PathBuf> {
     let lock = beside(destination, "lock")?;
     if let Some(parent) = lock.parent() {
         std::fs::create_dir_all(parent)
@@ -90,11 +93,11 @@ fn take_lock(destination: &Path) -> Result<PathBuf> {
                         lock.display()
                     ))),
                     _ => {
-                        eprintln!(
-                            "note: {} was left by a legcal that no longer runs{}; taken over",
+                        notes.push(format!(
+                            "{} was left by a legcal that no longer runs{}; taken over",
                             lock.display(),
                             pid.map_or(String::new(), |p| format!(" (pid {p})"))
-                        );
+                        ));
                         std::fs::remove_file(&lock)
                             .map_err(io(format!("cannot remove {}", lock.display())))?;
                     }
@@ -117,7 +120,7 @@ fn take_lock(destination: &Path) -> Result<PathBuf> {
 
 /// Removes the staging folders and old copies beside `destination` that commands which no
 /// longer run left behind, and says so.
-fn remove_debris(destination: &Path) {
+fn remove_debris(destination: &Path, notes: &mut Vec<String>) {
     let (Ok(staging), Some(parent)) = (beside(destination, "staging-"), destination.parent())
     else {
         return;
@@ -145,10 +148,10 @@ fn remove_debris(destination: &Path) {
             let path = entry.path();
             let removed = std::fs::remove_dir_all(&path).or_else(|_| std::fs::remove_file(&path));
             if removed.is_ok() {
-                eprintln!(
-                    "note: removed {}, left by an interrupted legcal (pid {pid})",
+                notes.push(format!(
+                    "removed {}, left by an interrupted legcal (pid {pid})",
                     path.display()
-                );
+                ));
             }
         }
     }
@@ -171,8 +174,9 @@ impl Transaction {
     }
 
     fn begin(target: Target, destination: &Path) -> Result<Transaction> {
-        let lock = take_lock(destination)?;
-        remove_debris(destination);
+        let mut notes = Vec::new();
+        let lock = take_lock(destination, &mut notes)?;
+        remove_debris(destination, &mut notes);
         let staging = beside(destination, &format!("staging-{}", std::process::id()))?;
         let result = std::fs::create_dir_all(&staging)
             .map_err(io(format!("cannot write beside {}", destination.display())));
@@ -188,6 +192,7 @@ impl Transaction {
             staging,
             lock,
             done: false,
+            notes,
         })
     }
 
