@@ -23,5 +23,14 @@ if [ "$(id -u)" -ne 0 ]; then
   sudo_cmd=(sudo)
 fi
 export DEBIAN_FRONTEND=noninteractive
-"${sudo_cmd[@]}" apt-get update -qq
-"${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >&2
+# Another install may hold dpkg's or apt's lock: wait for it (up to 15 minutes) instead of failing.
+wait_lock=(-o DPkg::Lock::Timeout=900)
+for attempt in $(seq 1 90); do
+  if "${sudo_cmd[@]}" apt-get "${wait_lock[@]}" update -qq; then
+    break
+  fi
+  [ "$attempt" -eq 90 ] && { echo "setup: apt-get update kept failing" >&2; exit 1; }
+  echo "setup: apt-get update failed (another install running?); retrying in 10 s" >&2
+  sleep 10
+done
+"${sudo_cmd[@]}" apt-get "${wait_lock[@]}" install -y -qq --no-install-recommends "${missing[@]}" >&2
