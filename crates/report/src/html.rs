@@ -398,16 +398,7 @@ fn write_displacements(page: &mut String, table: &DisplacementTable, plate_sight
         plate_sightings,
         table.noise_rms_m * 1e3
     );
-    for (m, name) in table.models.iter().enumerate() {
-        let _ = write!(
-            page,
-            "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td></tr>",
-            escape(name),
-            table.rms_m[m] * 1e3,
-            table.worst_m[m] * 1e3
-        );
-    }
-    page.push_str("</table>");
+    model_rows(page, &table.models, &table.rms_m, &table.worst_m);
     for model in ["a priori", "four steps", "refined"] {
         if let Some((rms, worst)) = table.between(model, "truth") {
             let _ = write!(
@@ -448,16 +439,7 @@ fn write_lateral(page: &mut String, lateral: &LateralTable) {
         lateral.displacements,
         lateral.noise_rms_m * 1e3
     );
-    for (m, name) in lateral.models.iter().enumerate() {
-        let _ = write!(
-            page,
-            "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td></tr>",
-            escape(name),
-            lateral.rms_m[m] * 1e3,
-            lateral.worst_m[m] * 1e3
-        );
-    }
-    page.push_str("</table>");
+    model_rows(page, &lateral.models, &lateral.rms_m, &lateral.worst_m);
 }
 
 /// Table 4: the straightness of `straightness.csv`'s line through each model (µm).
@@ -495,4 +477,18 @@ fn write_stages_and_warnings(page: &mut String, input: &ReportInput) {
         }
         page.push_str("</ul>");
     }
+}
+
+/// A table's rows of each model's RMS and largest gap (m, shown in mm), and its end.
+fn model_rows(page: &mut String, models: &[String], rms_m: &[f64], worst_m: &[f64]) {
+    for (m, name) in models.iter().enumerate() {
+        let _ = write!(
+            page,
+            "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td></tr>",
+            escape(name),
+            rms_m[m] * 1e3,
+            worst_m[m] * 1e3
+        );
+    }
+    page.push_str("</table>");
 }
