@@ -135,6 +135,15 @@ impl CameraFile {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
+        if !(1..=100_000).contains(&file.width) || !(1..=100_000).contains(&file.height) {
+            return Err(DatasetError::Invalid {
+                path: path.to_path_buf(),
+                message: format!(
+                    "width × height = {} × {} px: an image has 1 to 100000 pixels each way",
+                    file.width, file.height
+                ),
+            });
+        }
         file.intrinsics().map_err(|e| DatasetError::Invalid {
             path: path.to_path_buf(),
             message: e.to_string(),
@@ -223,7 +232,7 @@ mod tests {
 
     /// A camera whose image corners do not unproject has NaN corner uncertainty, written null.
     #[test]
-    fn a_camera_json_with_a_null_corner_uncertainty_loads() {
+    fn a_null_corner_uncertainty_loads_and_a_zero_width_is_refused() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("camera.json");
         std::fs::write(
@@ -236,6 +245,13 @@ mod tests {
         )
         .unwrap();
         let file = CameraFile::load(&path).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::write(&path, text.replace("\"width\": 1024", "\"width\": 0")).unwrap();
+        let message = CameraFile::load(&path).unwrap_err().to_string();
+        assert!(
+            message.contains("camera.json") && message.contains("width × height = 0 × 768"),
+            "{message}"
+        );
         let corners = file.projection_uncertainty.unwrap().corners_px;
         assert!(corners.is_nan(), "{corners}");
     }

@@ -150,7 +150,9 @@ impl I4Config {
                 ));
             }
             let e = Vector3::from(legs.bar_spacing_dir[j]);
-            if !(e.norm() > 1e-9 && e.iter().all(|v| v.is_finite())) {
+            // Bounded components first: a norm of components beyond 1e154 overflows.
+            let bounded = e.iter().all(|v| v.abs() <= 1e6);
+            if !(bounded && e.norm() > 1e-9) {
                 return Err(format!(
                     "[legs] bar_spacing_dir[{j}] = {:?} (leg {}) must be a non-zero direction",
                     legs.bar_spacing_dir[j],
@@ -163,9 +165,13 @@ impl I4Config {
             ("plate_board", &self.plate_board),
         ] {
             if let Some(board) = board {
-                if board.inner_corners.iter().any(|&n| n < 2) {
+                if board
+                    .inner_corners
+                    .iter()
+                    .any(|&n| !(2..=1000).contains(&n))
+                {
                     return Err(format!(
-                        "[{name}] needs at least 2×2 inner corners, got {:?}",
+                        "[{name}] inner_corners = {:?}: a board has 2 to 1000 inner corners each way",
                         board.inner_corners
                     ));
                 }
@@ -256,6 +262,9 @@ image_up = [1, 0, 0]
                 "{message}"
             );
         }
+        let text = EXAMPLE.replace("inner_corners = [9, 6]", "inner_corners = [9, 4294967295]");
+        let message = load_str(&text).unwrap_err().to_string();
+        assert!(message.contains("2 to 1000 inner corners"), "{message}");
         let text = EXAMPLE.replace("square = 0.025", "square = 25");
         let message = load_str(&text).unwrap_err().to_string();
         assert!(message.contains("square = 25 m is outside"), "{message}");
