@@ -9,6 +9,8 @@ use legcal_identify::{four_step_planned, plan, uncertainty, FourStep};
 use legcal_model::{Params, PARAM_NAMES};
 use legcal_pipeline::record::{FourStepRecord, RunRecord};
 
+use legcal_dataset::transaction::Transaction;
+
 use crate::Outcome;
 
 /// Largest RMS distance (m) between a step-1 joint centre and its bar axes before the result is
@@ -101,7 +103,9 @@ pub fn run(args: &Args) -> Result<Outcome> {
         },
         tool: ToolStamp::of_this_process(),
     };
-    write_file(&out_file, &file.to_json(), overwrite)?;
+    let transaction = crate::transaction(Transaction::files(std::slice::from_ref(&out_file)))?;
+    write_file(&transaction.staged(&out_file), &file.to_json(), overwrite)?;
+    transaction.commit()?;
     if args.json {
         println!("{}", file.to_json());
     } else {

@@ -8,6 +8,8 @@ use legcal_dataset::output::{check_writable, write_file, Overwrite};
 use legcal_dataset::{legs_csv, matrix_of, AxesFile, I4Config, ToolStamp, TruthFile};
 use legcal_synth::{generate, AxisNoise, Scenario};
 
+use legcal_dataset::transaction::Transaction;
+
 use crate::Outcome;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -56,6 +58,8 @@ pub fn run(args: &Args) -> Result<Outcome> {
     for name in files {
         check_writable(&args.out.join(name), overwrite)?;
     }
+    let paths: Vec<PathBuf> = files.iter().map(|name| args.out.join(name)).collect();
+    let transaction = crate::transaction(Transaction::files(&paths))?;
     if args.lock_photos < 2 {
         anyhow::bail!(
             "--lock-photos {} is too few: step 1 needs at least 2 photos per locked actuator",
@@ -109,9 +113,10 @@ pub fn run(args: &Args) -> Result<Outcome> {
         truth.to_json(),
         readme,
     ];
-    for (name, text) in files.iter().zip(contents) {
-        write_file(&args.out.join(name), &text, overwrite)?;
+    for (path, text) in paths.iter().zip(contents) {
+        write_file(&transaction.staged(path), &text, overwrite)?;
     }
+    transaction.commit()?;
     eprintln!(
         "wrote {} photos' bar axes to {}",
         set.photos.len(),
