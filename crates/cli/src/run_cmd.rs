@@ -164,6 +164,7 @@ pub fn run(args: &Args) -> Result<Outcome> {
     }
     // Everything is written into a staging folder beside --out, moved into place at the end.
     let transaction = crate::transaction(Transaction::folder(&out_dir))?;
+    transaction.ensure_space(output_bytes(inputs.rows.len(), !args.no_overlays))?;
     let staged = Outputs::in_dir(transaction.dir().to_path_buf());
     let options = RunOptions {
         camera: camera_source,
@@ -190,6 +191,14 @@ pub fn run(args: &Args) -> Result<Outcome> {
     transaction.commit()?;
     print_result(&result, &Outputs::in_dir(out_dir), args);
     Ok(Outcome::of_gates(&result.failed_gates))
+}
+
+/// About how many bytes a run's outputs take for `photos` leg photos: axes.json (33 KB a photo
+/// with its limb lines on the sample, 40 allowed), the overlays (68 KB a 1024×768 JPEG on the
+/// sample, 150 allowed) and 1 MB for the rest.
+fn output_bytes(photos: usize, overlays: bool) -> u64 {
+    let per_photo = if overlays { 40_000 + 150_000 } else { 40_000 };
+    photos as u64 * per_photo + 1_000_000
 }
 
 /// Writes camera.json (the calibration made here, or a copy of the one given), camera.yml

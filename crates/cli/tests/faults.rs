@@ -370,12 +370,12 @@ fn an_output_that_cannot_be_written_is_found_before_the_work() {
 }
 
 #[test]
-fn a_full_disk_leaves_the_previous_outputs_and_no_debris() {
+fn a_full_disk_is_found_before_the_work_and_leaves_the_previous_outputs() {
     let workspace = Workspace::new();
     std::fs::create_dir_all(workspace.dir.path().join("mnt")).unwrap();
-    // A 2 MiB file system: one run's outputs (1.4 MB, axes.json most of it) fit, a second
-    // beside them does not.
-    let script = r#"mount -t tmpfs -o size=2m none "$W" &&
+    // A 3 MiB file system: one run's outputs (1.4 MB, axes.json most of it; 2.6 MB asked for)
+    // fit, a second beside them does not.
+    let script = r#"mount -t tmpfs -o size=3m none "$W" &&
         $LEGCAL $RUN --out "$W/out" > /dev/null 2>&1; echo "first $?";
         sums=$(cat "$W"/out/* | md5sum);
         $LEGCAL $RUN --out "$W/out"; echo "second $?";
@@ -385,7 +385,14 @@ fn a_full_disk_leaves_the_previous_outputs_and_no_debris() {
     let (stdout, stderr) = (text(&result.stdout), text(&result.stderr));
     assert!(stdout.contains("first 0"), "{stdout}\n{stderr}");
     assert!(stdout.contains("second 2"), "{stdout}\n{stderr}");
-    assert!(stderr.contains("No space left on device"), "{stderr}");
+    assert!(
+        stderr.contains("MB free, and the outputs need about"),
+        "{stderr}"
+    );
+    assert!(
+        !stderr.contains("legs:"),
+        "refused before the photos were measured: {stderr}"
+    );
     assert!(
         stdout.contains("same"),
         "the previous outputs changed: {stdout}"

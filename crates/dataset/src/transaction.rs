@@ -202,6 +202,24 @@ impl Transaction {
         &self.staging
     }
 
+    /// Fails when the staging folder's file system has less than `bytes` free (checked before
+    /// the work starts; the commit moves files within that file system).
+    pub fn ensure_space(&self, bytes: u64) -> Result<()> {
+        let Ok(stats) = rustix::fs::statvfs(&self.staging) else {
+            return Ok(());
+        };
+        let free = stats.f_bavail.saturating_mul(stats.f_frsize);
+        if free < bytes {
+            return Err(DatasetError::Output(format!(
+                "{}: {:.1} MB free, and the outputs need about {:.1} MB: free some space or choose another output",
+                self.staging.parent().unwrap_or(&self.staging).display(),
+                free as f64 / 1e6,
+                bytes as f64 / 1e6
+            )));
+        }
+        Ok(())
+    }
+
     /// Where the output file `path` is staged.
     pub fn staged(&self, path: &Path) -> PathBuf {
         match path.file_name() {
