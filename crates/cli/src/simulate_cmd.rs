@@ -10,6 +10,8 @@ use legcal_synth::simulate::{simulate, Preset};
 use nalgebra::Point3;
 use rand::{Rng, SeedableRng};
 
+use legcal_dataset::transaction::Transaction;
+
 use crate::Outcome;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -176,11 +178,23 @@ pub fn run(args: &Args) -> Result<Outcome> {
         ProgressStyle::with_template("rendering {bar:30} {pos}/{len} photos {elapsed}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let summary = simulate(&preset, args.seed, &args.out, args.force, &|done, total| {
+    // Refused before any rendering when the folder holds files and --force is not given.
+    let occupied = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());
+    if occupied && !args.force {
+        return Err(legcal_synth::simulate::SimulateError::WouldOverwrite {
+            path: args.out.clone(),
+        }
+        .into());
+    }
+    // Rendered into the transaction's staging folder, which replaces --out at the end.
+    let transaction = crate::transaction(Transaction::files(std::slice::from_ref(&args.out)))?;
+    let staged = transaction.staged(&args.out);
+    let summary = simulate(&preset, args.seed, &staged, false, &|done, total| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     })?;
     bar.finish_and_clear();
+    transaction.commit()?;
     eprintln!(
         "wrote {} leg photos and {} board photos ({:.1} MB) to {}",
         summary.leg_photos,

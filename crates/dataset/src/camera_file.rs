@@ -133,7 +133,7 @@ impl CameraFile {
         let text = read_text(path)?;
         let file: CameraFile = serde_json::from_str(&text).map_err(|e| DatasetError::Syntax {
             path: path.to_path_buf(),
-            message: e.to_string(),
+            message: crate::json_error(&text, &e),
         })?;
         if !(1..=100_000).contains(&file.width) || !(1..=100_000).contains(&file.height) {
             return Err(DatasetError::Invalid {
@@ -250,6 +250,12 @@ mod tests {
         let message = CameraFile::load(&path).unwrap_err().to_string();
         assert!(
             message.contains("camera.json") && message.contains("width × height = 0 × 768"),
+            "{message}"
+        );
+        std::fs::write(&path, text.replace("\"fx\": 780.0", "\"fx\": NaN")).unwrap();
+        let message = CameraFile::load(&path).unwrap_err().to_string();
+        assert!(
+            message.contains("NaN and Infinity are not JSON numbers"),
             "{message}"
         );
         let corners = file.projection_uncertainty.unwrap().corners_px;

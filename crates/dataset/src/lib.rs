@@ -135,3 +135,22 @@ fn read_text(path: &std::path::Path) -> Result<String, DatasetError> {
         source,
     })
 }
+
+/// A JSON reader's error as a message: serde_json's, and what to write instead where the file
+/// holds a `NaN` or `Infinity`, which JSON does not have (serde_json says "expected value").
+pub(crate) fn json_error(text: &str, error: &serde_json::Error) -> String {
+    let line = text
+        .lines()
+        .nth(error.line().saturating_sub(1))
+        .unwrap_or("");
+    let rest: String = line
+        .chars()
+        .skip(error.column().saturating_sub(1))
+        .collect();
+    let rest = rest.trim_start_matches('-');
+    if rest.starts_with("NaN") || rest.starts_with("Infinity") || rest.starts_with("inf") {
+        format!("{error}: NaN and Infinity are not JSON numbers; write a finite number (or null where the file allows it)")
+    } else {
+        error.to_string()
+    }
+}

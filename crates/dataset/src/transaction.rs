@@ -229,15 +229,19 @@ impl Transaction {
     }
 
     /// Moves the outputs into place. For a folder: the old one aside, the new one in, the old
-    /// one removed; for files: each moved over its old version.
+    /// one removed; for files: each moved over its old version (a staged folder among them
+    /// replaces its folder whole).
     pub fn commit(mut self) -> Result<()> {
         let guard = IN_PROGRESS.lock();
         let moved = match &self.target {
-            Target::Folder(folder) => self.replace_folder(folder),
+            Target::Folder(folder) => self.replace_folder(&self.staging, folder),
             Target::Files(files) => files.iter().try_for_each(|file| {
                 let staged = self.staged(file);
                 if !staged.exists() {
                     return Ok(());
+                }
+                if staged.is_dir() {
+                    return self.replace_folder(&staged, file);
                 }
                 if let Some(parent) = file.parent().filter(|p| !p.as_os_str().is_empty()) {
                     std::fs::create_dir_all(parent)
@@ -258,14 +262,15 @@ impl Transaction {
         moved
     }
 
-    fn replace_folder(&self, folder: &Path) -> Result<()> {
+    /// `folder` replaced whole by `source`: the old one aside, the new one in, the old removed.
+    fn replace_folder(&self, source: &Path, folder: &Path) -> Result<()> {
         let old = beside(folder, &format!("old-{}", std::process::id()))?;
         let had_old = folder.exists();
         if had_old {
             std::fs::rename(folder, &old)
                 .map_err(io(format!("cannot move {} aside", folder.display())))?;
         }
-        if let Err(e) = std::fs::rename(&self.staging, folder) {
+        if let Err(e) = std::fs::rename(source, folder) {
             if had_old {
                 let _ = std::fs::rename(&old, folder);
             }

@@ -34,7 +34,7 @@ impl TruthFile {
         let text = read_text(path)?;
         let file: TruthFile = serde_json::from_str(&text).map_err(|e| DatasetError::Syntax {
             path: path.to_path_buf(),
-            message: e.to_string(),
+            message: crate::json_error(&text, &e),
         })?;
         let transforms = [
             ("cam_from_base", Some(&file.cam_from_base)),
