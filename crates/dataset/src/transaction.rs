@@ -119,7 +119,8 @@ fn take_lock(destination: &Path, notes: &mut Vec<String>) -> Result<PathBuf> {
 }
 
 /// Removes the staging folders and old copies beside `destination` that commands which no
-/// longer run left behind, and says so.
+/// longer run left behind, and says so. An old copy whose command died while swapping folders,
+/// before the new one was in place (`destination` missing), is put back instead.
 fn remove_debris(destination: &Path, notes: &mut Vec<String>) {
     let (Ok(staging), Some(parent)) = (beside(destination, "staging-"), destination.parent())
     else {
@@ -146,6 +147,16 @@ fn remove_debris(destination: &Path, notes: &mut Vec<String>) {
             .and_then(|p| p.parse::<u32>().ok());
         if let Some(pid) = pid.filter(|&p| !running(p)) {
             let path = entry.path();
+            if name.starts_with(&old) && !destination.exists() {
+                if std::fs::rename(&path, destination).is_ok() {
+                    notes.push(format!(
+                        "{} put back from {}, where an interrupted legcal (pid {pid}) had moved it",
+                        destination.display(),
+                        path.display()
+                    ));
+                }
+                continue;
+            }
             let removed = std::fs::remove_dir_all(&path).or_else(|_| std::fs::remove_file(&path));
             if removed.is_ok() {
                 notes.push(format!(
@@ -296,5 +307,49 @@ impl Drop for Transaction {
                 *slot = None;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pid that no process has (above Linux's default pid_max of 4194304).
+    const DEAD_PID: u32 = 4_194_999;
+
+    #[test]
+    fn a_folder_moved_aside_by_a_command_that_died_mid_swap_is_put_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out");
+        let aside = dir.path().join(format!(".out.old-{DEAD_PID}"));
+        std::fs::create_dir_all(&aside).unwrap();
+        std::fs::write(aside.join("i4-params.json"), "earlier").unwrap();
+        let transaction = Transaction::folder(&out).unwrap();
+        assert!(
+            transaction.notes.iter().any(|n| n.contains("put back")),
+            "{:?}",
+            transaction.notes
+        );
+        drop(transaction);
+        assert_eq!(
+            std::fs::read_to_string(out.join("i4-params.json")).unwrap(),
+            "earlier"
+        );
+        assert!(!aside.exists());
+    }
+
+    #[test]
+    fn a_commit_replaces_the_folder_and_leaves_nothing_beside_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out");
+        std::fs::create_dir_all(&out).unwrap();
+        std::fs::write(out.join("a"), "old").unwrap();
+        let transaction = Transaction::folder(&out).unwrap();
+        std::fs::write(transaction.dir().join("b"), "new").unwrap();
+        transaction.commit().unwrap();
+        assert!(!out.join("a").exists());
+        assert_eq!(std::fs::read_to_string(out.join("b")).unwrap(), "new");
+        let beside: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().collect();
+        assert_eq!(beside.len(), 1, "{beside:?}");
     }
 }
