@@ -142,6 +142,19 @@ impl Stages {
         self.0.push((name.to_string(), seconds));
         Ok(value)
     }
+
+    /// [`Stages::time`] for work that cannot fail.
+    pub fn time_infallible<T>(
+        &mut self,
+        observer: &dyn Observer,
+        name: &str,
+        work: impl FnOnce() -> T,
+    ) -> T {
+        match self.time(observer, name, || Ok::<T, std::convert::Infallible>(work())) {
+            Ok(value) => value,
+            Err(never) => match never {},
+        }
+    }
 }
 
 /// What a dataset folder holds before any photo is measured.
@@ -367,14 +380,9 @@ fn run_collecting(
     };
     warnings.extend(identified.warnings(&measured));
     let start = identified.refined_start();
-    let modes = stages.time(observer, "other intrinsics", || {
-        Ok::<_, PipelineError>(refinement::all_modes(
-            &refiner,
-            &measured.photos,
-            &start,
-            &identified.refined,
-        ))
-    })?;
+    let modes = stages.time_infallible(observer, "other intrinsics", || {
+        refinement::all_modes(&refiner, &measured.photos, &start, &identified.refined)
+    });
     let validation = validation::validate(
         inputs,
         &camera.intrinsics.camera,

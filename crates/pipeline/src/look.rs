@@ -324,11 +324,9 @@ pub fn identify_and_look_again(
                 )),
             })
     })?;
-    let look = stages.time(observer, "second look", || {
-        Ok::<_, PipelineError>(second_look(
-            inputs, camera, overlays, measured, &first, observer,
-        ))
-    })?;
+    let look = stages.time_infallible(observer, "second look", || {
+        second_look(inputs, camera, overlays, measured, &first, observer)
+    });
     // The bars missing from each photo, as the second look left them.
     let plan_warnings = plan(&measured.photos).map_or(first_plan_warnings, |(_, w)| w);
     let start = Start {

@@ -64,17 +64,9 @@ pub fn validate(
     }
     let models: Vec<(&str, Params)> = posed.iter().map(|(n, p, _)| (*n, *p)).collect();
     let sightings = match &config.plate_board {
-        Some(b) => stages
-            .time(observer, "plate board", || {
-                Ok::<_, std::convert::Infallible>(plate_board_sightings(
-                    inputs,
-                    photos,
-                    &camera::board_spec(b),
-                    camera,
-                    observer,
-                ))
-            })
-            .unwrap_or_default(),
+        Some(b) => stages.time_infallible(observer, "plate board", || {
+            plate_board_sightings(inputs, photos, &camera::board_spec(b), camera, observer)
+        }),
         None => Vec::new(),
     };
     Validation {
