@@ -32,10 +32,10 @@ pub struct LimbReport {
     /// Found bars whose measured axis is nearer another bar's true axis than its own.
     pub wrong_associations: usize,
     /// Signed offsets (px) of the fitted limb lines from the analytic ones at the visible
-    /// parts' points, positive outwards.
+    /// parts' points, positive inwards (the true limb lies that far outside the fitted one).
     pub limb_offsets_px: Vec<f64>,
     /// Per bar with both limbs fitted: the width bias, the mean of its two limbs' mean offsets
-    /// (px, positive: each limb seen that far outside, the bar that much too wide on each
+    /// (px, positive: each limb seen that far inside, the bar that much too narrow on each
     /// side); and the centre-line bias, half their difference (px, truth's limb order: its
     /// RMS is what counts, the sign follows the limbs' order).
     pub width_bias_px: Vec<f64>,
@@ -143,8 +143,8 @@ impl LimbReport {
     }
 }
 
-/// Signed distance (px, positive on the side away from the bar) of the fitted limb plane from
-/// the truth limb's visible points.
+/// Signed offset (px) of the fitted limb plane from the truth limb's visible points: positive
+/// where the truth lies outside the fitted silhouette (the fitted limb inside the true one).
 fn limb_offsets(
     camera: &Camera,
     fitted_normal: &Vector3<f64>,
@@ -161,7 +161,8 @@ fn limb_offsets(
             let xy = Vector2::new(p.x / p.z, p.y / p.z);
             // The normal points towards the bar, so a negative distance is outside the fitted
             // silhouette: the true limb lies outside ⇒ the fitted bar is too narrow ⇒
-            // negative offset.
+            // positive offset (checked on a drawing of the Mitsuba dark-plastic set's
+            // legs/0001.png, leg 4: fitted limbs inside the true ones, offsets +0.8 to +2.4 px).
             out.push(-line_distance_px(fitted_normal, &xy, f));
         }
     }
