@@ -116,6 +116,10 @@ pub struct LimbSynthesis {
     pub bar_offset_px: f64,
     /// See `bar_offset_px` (px).
     pub side_offset_px: f64,
+    /// Each bar's centre line moved across the bar by a uniform draw in ±this (px, from `rng`,
+    /// only when positive): both limbs the same way, as a shading the edge model does not know
+    /// shifts them.
+    pub centre_shift_px: f64,
     /// `f_true = f·(1 + κ)`: the measured normalized coordinates are those of a camera whose
     /// focal length is `1 + κ` times too small.
     pub focal_scale: f64,
@@ -169,7 +173,15 @@ pub fn with_limb_lines(
                     } else {
                         0.0
                     };
-                let limbs = normals.map(|normal| {
+                let centre_px = if synthesis.centre_shift_px > 0.0 {
+                    rng.gen_range(-synthesis.centre_shift_px..=synthesis.centre_shift_px)
+                } else {
+                    0.0
+                };
+                let limbs = [0, 1].map(|k| {
+                    let normal = normals[k];
+                    // Outwards on one limb is inwards on the other: the centre moves.
+                    let centre_px = if k == 0 { centre_px } else { -centre_px };
                     // The limb line in the measured coordinates, pushed outwards by the bias.
                     let mut m = Vector3::new(
                         normal.x,
@@ -177,7 +189,7 @@ pub fn with_limb_lines(
                         normal.z * (1.0 + kappa) - normal.x * dx - normal.y * dy,
                     );
                     m /= (m.x * m.x + m.y * m.y).sqrt();
-                    m.z += (synthesis.edge_bias_px + bar_offset_px) / f;
+                    m.z += (synthesis.edge_bias_px + bar_offset_px + centre_px) / f;
                     // Ends: the axis stretch's end points seen in the measured coordinates,
                     // projected on the line.
                     let ends = [-1.0, 1.0].map(|s| {

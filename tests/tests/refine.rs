@@ -27,6 +27,7 @@ fn synthesis(draw_noise: bool) -> LimbSynthesis {
         edge_bias_px: 0.25,
         bar_offset_px: 0.0,
         side_offset_px: 0.0,
+        centre_shift_px: 0.0,
         focal_scale: 6e-4,
         principal_shift_px: [0.8, -0.5],
         noise_px: 0.1,
@@ -304,4 +305,64 @@ fn the_photos_information_adds_up_to_the_refinements_bound() {
     let covariance_half = information.covariance(&half).unwrap();
     assert!(covariance_half[(6, 6)] > covariance[(6, 6)]);
     assert!(information.covariance(&[0]).is_err());
+}
+
+/// Each bar's centre line moved by a uniform draw in ± this (px): what a shading the edge model
+/// does not know does to a bar (RMS `CENTRE_SHIFT_PX/√3`, 0.17 px; the Mitsuba renders' bars
+/// were 0.28 px RMS off).
+const CENTRE_SHIFT_PX: f64 = 0.3;
+/// Draws of the shifts (and noise), one refinement each.
+const CENTRE_TRIALS: u64 = 8;
+/// Accepted RMS of error/std over the draws and parameters. One draw's errors lie mostly
+/// along one mode of the parameters (their z's share a sign), so the trials are the samples
+/// here: over 8, RMS 0.5–1.5 holds 95 % of the time for an honest std. With the variance
+/// factor alone (the shifts' per-bar structure left out) the std is 1.6× smaller (seed 11:
+/// RMS 2.89 instead of 1.82).
+const CENTRE_Z_RMS: (f64, f64) = (0.5, 1.5);
+
+#[test]
+fn centre_lines_shifted_bar_by_bar_are_measured_and_enter_the_std() {
+    let mut scenario = Scenario::paper_like();
+    scenario.noise = AxisNoise::NONE;
+    let set = generate(&scenario, 3).unwrap();
+    let start = perturbed(&scenario.truth, &set.cam_from_base);
+    let run = |centre_shift_px: f64, seed: u64| {
+        let made = LimbSynthesis {
+            centre_shift_px,
+            ..synthesis(true)
+        };
+        let photos = with_limb_lines(&set.photos, &made, &mut ChaCha8Rng::seed_from_u64(seed));
+        let mut options = Options::new(scenario.legs.clone(), FOCAL_PX, Intrinsics::Free);
+        options.huber_k = None;
+        refine(&photos, &start, &options).unwrap()
+    };
+    // Noise alone: no spread beyond it.
+    let plain = run(0.0, 11);
+    assert!(
+        plain.centre_spread_px < 0.02,
+        "noise alone: centre spread {} px",
+        plain.centre_spread_px
+    );
+    let expected = CENTRE_SHIFT_PX / 3f64.sqrt();
+    let mut z2 = Vec::new();
+    for seed in 11..11 + CENTRE_TRIALS {
+        let shifted = run(CENTRE_SHIFT_PX, seed);
+        assert!(
+            (shifted.centre_spread_px / expected - 1.0).abs() < 0.2,
+            "seed {seed}: centre spread {} px, drawn {expected} px RMS",
+            shifted.centre_spread_px
+        );
+        let e = errors(&shifted.params, &scenario.truth);
+        let z: Vec<f64> = (0..7).map(|i| e[i] / shifted.std.to_array()[i]).collect();
+        println!(
+            "seed {seed}: spread {:.3} px, errors/std {z:.2?}",
+            shifted.centre_spread_px
+        );
+        z2.extend(z.iter().map(|v| v * v));
+    }
+    let z_rms = (z2.iter().sum::<f64>() / z2.len() as f64).sqrt();
+    assert!(
+        (CENTRE_Z_RMS.0..=CENTRE_Z_RMS.1).contains(&z_rms),
+        "RMS(error/std) {z_rms:.2} over {CENTRE_TRIALS} draws, accepted {CENTRE_Z_RMS:?}"
+    );
 }

@@ -78,6 +78,10 @@ pub struct RefinementRecord {
     pub width_offsets: Vec<WidthOffset>,
     /// χ² of the limb residuals over its degrees of freedom.
     pub variance_factor: f64,
+    /// The bars' centre lines' spread beyond their noise, px, included in the std
+    /// ([`Refined::centre_spread_px`]); absent (0) in files of earlier versions.
+    #[serde(default)]
+    pub centre_spread_px: f64,
     /// The last solve.
     pub solver: Report,
     /// Per photo, worst first.
@@ -225,6 +229,7 @@ impl RunResult {
                     crb_widths_modelled: refined.crb_widths_modelled.to_array(),
                     width_offsets: refined.width_offsets.clone(),
                     variance_factor: refined.variance_factor,
+                    centre_spread_px: refined.centre_spread_px,
                     solver: refined.report.clone(),
                     photos: refined.photos.clone(),
                     downweighted: self.downweighted.clone(),
@@ -406,9 +411,11 @@ fn nuisance_line(refined: &Refined) -> String {
         ),
     };
     format!(
-        "nuisance: {widths}; focal scale {:+.2e}; limb residuals {:.2}× their expected size\n",
+        "nuisance: {widths}; focal scale {:+.2e}; limb residuals {:.2}× their expected size; \
+         centre lines {:.3} px apart beyond their noise (in the std)\n",
         refined.focal_scale,
-        refined.variance_factor.sqrt()
+        refined.variance_factor.sqrt(),
+        refined.centre_spread_px
     )
 }
 

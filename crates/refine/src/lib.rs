@@ -413,8 +413,16 @@ pub struct Refined {
     /// The solver's report of the last reweighted pass.
     pub report: Report,
     /// Covariance over the estimated unknowns (the order of `unknowns`; the limb part scaled
-    /// by `variance_factor` when it exceeds 1).
+    /// by `variance_factor` when it exceeds 1, and the spread of the bars' centre lines added:
+    /// see `centre_spread_px`).
     pub covariance: DMatrix<f64>,
+    /// The bars' centre lines' spread beyond their noise at the estimate, px: the RMS over
+    /// the bars with both limbs of each bar's mean antisymmetric end distance (half the
+    /// difference of its two limbs' offsets), less what the limbs' own covariances give it.
+    /// A bar's centre line that is off by a shading bias the edge model does not know moves
+    /// all of its points together, which the per-point variance factor does not cover: the
+    /// covariance includes it as each bar's centre shifted independently by this much.
+    pub centre_spread_px: f64,
 }
 
 /// One limb line, ready to be compared with the model.
@@ -622,6 +630,105 @@ impl Problem<'_> {
             .collect()
     }
 
+    /// The bars' groups with both limbs kept (weight above 0), each with its measurements.
+    fn two_limbed(&self, weights: &[f64]) -> Vec<&[usize]> {
+        self.bars
+            .iter()
+            .filter(|group| {
+                [0, 1].iter().all(|&limb| {
+                    group
+                        .iter()
+                        .any(|&i| self.measurements[i].limb == limb && weights[i] > 0.0)
+                })
+            })
+            .map(Vec::as_slice)
+            .collect()
+    }
+
+    /// A bar's mean antisymmetric end distance (px: limb 0's ends counted +, limb 1's −, over
+    /// its kept measurements' ends) and that mean's variance from the limbs' covariances.
+    fn centre_offset(
+        &self,
+        group: &[usize],
+        distances: &[[f64; 2]],
+        weights: &[f64],
+    ) -> (f64, f64) {
+        let (mut sum, mut variance, mut n) = (0.0, 0.0, 0.0);
+        for &i in group.iter().filter(|&&i| weights[i] > 0.0) {
+            let m = &self.measurements[i];
+            let sign = if m.limb == 0 { 1.0 } else { -1.0 };
+            sum += sign * (distances[i][0] + distances[i][1]);
+            // 1ᵀ Σ 1 with Σ = (WᵀW)⁻¹ the two ends' covariance.
+            if let Some(cov) = (m.whitening.transpose() * m.whitening).try_inverse() {
+                variance += cov.sum();
+            }
+            n += 2.0;
+        }
+        (sum / n, variance / (n * n))
+    }
+
+    /// [`Refined::centre_spread_px`] from the end distances at the estimate (widths applied),
+    /// the noise taken from the limbs' own covariances (not scaled by the variance factor:
+    /// the shifts raise it, and the noise subtracted with it took 35 % of the spread away on
+    /// synthetic lines).
+    fn centre_spread(&self, distances: &[[f64; 2]], weights: &[f64]) -> f64 {
+        let groups = self.two_limbed(weights);
+        if groups.len() < 2 {
+            return 0.0;
+        }
+        let (mut square, mut noise) = (0.0, 0.0);
+        for group in &groups {
+            let (offset, variance) = self.centre_offset(group, distances, weights);
+            square += offset * offset;
+            noise += variance;
+        }
+        ((square - noise) / groups.len() as f64).max(0.0).sqrt()
+    }
+
+    /// The covariance of the estimated unknowns from each two-limbed bar's centre line shifted
+    /// by an independent error of `spread` px: the estimate's response to one bar's shift,
+    /// `Δx = −(JᵀJ)⁻¹ Jᵀ g` with `g` the residuals' change (widths re-solved, whitened and
+    /// weighted as the residuals are), summed as `spread² Σ Δx Δxᵀ`.
+    fn centre_covariance(
+        &self,
+        j: &DMatrix<f64>,
+        weights: &[f64],
+        spread: f64,
+    ) -> Result<DMatrix<f64>, RefineError> {
+        let n = j.ncols();
+        let normal = j.transpose() * j;
+        let Some(inverse) = normal.clone().try_inverse() else {
+            return Ok(DMatrix::zeros(n, n));
+        };
+        let mut total = DMatrix::<f64>::zeros(n, n);
+        for group in self.two_limbed(weights) {
+            let mut shift = vec![[0.0; 2]; self.measurements.len()];
+            for &i in group {
+                let sign = if self.measurements[i].limb == 0 {
+                    1.0
+                } else {
+                    -1.0
+                };
+                shift[i] = [sign, sign];
+            }
+            // The residuals are linear in the distances: the change is that of the shift alone.
+            let shift = if self.widths_free {
+                self.with_widths(shift, weights, false)
+            } else {
+                shift
+            };
+            let white = self.whiten(&shift, false);
+            let mut g = DVector::<f64>::zeros(j.nrows());
+            for (k, (v, w)) in white.iter().zip(weights).enumerate() {
+                g[2 * k] = v.x * w.sqrt();
+                g[2 * k + 1] = v.y * w.sqrt();
+            }
+            let dx = -(&inverse * (j.transpose() * g));
+            total += &dx * dx.transpose();
+        }
+        Ok(total * (spread * spread))
+    }
+
     /// The end distances with each bar's offset and taper (solved with `weights`) added.
     fn with_widths(
         &self,
@@ -796,6 +903,7 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         photos_left_out: left_out.images,
         report: solved.report,
         covariance: uncertainty.covariance,
+        centre_spread_px: uncertainty.centre_spread_px,
     })
 }
 
@@ -1090,6 +1198,8 @@ struct Uncertainty {
     variance_factor: f64,
     /// The same with the widths modelled ([`Refined::variance_factor_widths_modelled`]).
     variance_factor_widths_modelled: f64,
+    /// [`Refined::centre_spread_px`].
+    centre_spread_px: f64,
 }
 
 /// The information matrices at the estimate, the limbs (scaled by the variance factor) and the
@@ -1157,10 +1267,16 @@ fn uncertainty(
     };
     // Never tighter than the limb covariances themselves say (a factor below 1 is luck, or
     // covariances that overstate the noise).
-    let covariance = invert_information(
+    let mut covariance = invert_information(
         &information(&j, limb_rows, variance_factor.max(1.0)),
         &layout.active,
     )?;
+    let centre_spread_px = problem
+        .distances_with_widths(&full, weights, false, free)
+        .map_or(0.0, |d| problem.centre_spread(&d, weights));
+    if centre_spread_px > 0.0 {
+        covariance += problem.centre_covariance(&j, weights, centre_spread_px)?;
+    }
     let crb_information = information(&j_crb, limb_rows, 1.0);
     let crb_covariance = invert_information(&crb_information, &layout.active)?;
     let other_information = information(&j_other, limb_rows, 1.0);
@@ -1192,6 +1308,7 @@ fn uncertainty(
         crb_other_widths,
         variance_factor,
         variance_factor_widths_modelled,
+        centre_spread_px,
     })
 }
 
