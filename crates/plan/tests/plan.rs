@@ -98,3 +98,71 @@ fn a_plan_that_cannot_be_made_is_refused_with_the_reason() {
     let error = plan(&self::setup(), &PlanOptions::new(5)).unwrap_err();
     assert!(matches!(error, PlanError::TooFewPhotos { .. }), "{error}");
 }
+
+/// Largest relative difference between `check`'s prediction and the refinement's own bound on
+/// the same predicted photos (both at the prior; exact lines keep the estimate there).
+const BOUND_TOLERANCE: f64 = 1e-3;
+
+/// Edge noise of the renders of `legcal simulate` (0.03 px: the edge points' scatter about
+/// their limb lines and the information-equivalent noise of the refinement on them).
+const RENDER_NOISE_PX: f64 = 0.03;
+
+#[test]
+fn the_prediction_at_an_edge_noise_is_the_refinements_bound_at_that_noise() {
+    let rows = legs_csv::load(&sample().join("legs.csv")).unwrap();
+    let at = |noise: f64| {
+        let mut setup = setup();
+        setup.edge_noise_px = noise;
+        setup
+    };
+    let setup = at(RENDER_NOISE_PX);
+    let predicted = check(&setup, &rows, &[1.0; 7])
+        .unwrap()
+        .prediction
+        .diagnostics
+        .std;
+    // The refinement on the photos the prediction is made of, its bound at the same noise.
+    let photos: Vec<_> = rows
+        .iter()
+        .filter_map(|row| {
+            legcal_plan::candidates::check_encoders(&setup, &row.q, row.set, &row.image, false)
+                .ok()
+                .map(|(photo, _)| photo)
+        })
+        .collect();
+    let mut options = legcal_refine::Options::new(
+        setup.legs.clone(),
+        setup.camera.camera.focal_px(),
+        legcal_refine::Intrinsics::prior(&setup.camera).unwrap(),
+    );
+    options.crb_sigma_px = RENDER_NOISE_PX;
+    options.huber_k = None;
+    let start = legcal_refine::Start {
+        params: setup.params,
+        cam_from_base: setup.cam_from_base,
+    };
+    let bound = legcal_refine::refine(&photos, &start, &options)
+        .unwrap()
+        .crb
+        .to_array();
+    // The prediction at 0.1 px scaled to the noise is never above it: the limbs' part of the
+    // bound scales with the noise, the intrinsics' prior does not, so the scaled figure leaves
+    // out part of what the camera's uncertainty costs at a lower noise (0.1 % here, with the
+    // nominal camera's prior on the focal length and principal point; up to 9 % for `L` with
+    // a board calibration's, distortion included: docs/benchmarks.md, "Planned photos").
+    let at_tenth = check(&at(0.1), &rows, &[1.0; 7])
+        .unwrap()
+        .prediction
+        .diagnostics
+        .std;
+    for i in 0..7 {
+        assert!(
+            (predicted[i] / bound[i] - 1.0).abs() < BOUND_TOLERANCE,
+            "{}: predicted {:e} m, the refinement's bound {:e} m at {RENDER_NOISE_PX} px",
+            legcal_model::PARAM_NAMES[i],
+            predicted[i],
+            bound[i]
+        );
+        assert!(at_tenth[i] * RENDER_NOISE_PX / 0.1 <= predicted[i] * (1.0 + 1e-9));
+    }
+}
