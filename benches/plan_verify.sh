@@ -2,10 +2,12 @@
 # Verifies `legcal plan` over renders: plans 40 and 20 photos for the sample's mechanism and
 # camera, renders each plan COUNT times (`legcal simulate --plan`, seeds FIRST..), runs
 # `legcal run` on every render, and compares the errors against truth.json with the plan's
-# prediction at the edge noise measured on the renders (tests/examples/plan_verify.rs).
+# prediction made at the edge noise measured on the renders, with the refinement's own bound
+# on the measured photos and the runs' reported std beside it (tests/examples/plan_verify.rs).
 #   bash benches/plan_verify.sh [COUNT] [FIRST_SEED] [WORKDIR]
-# About 90 s per 40-photo render + run and 55 s per 20-photo one on 2 busy cores; renders and
-# runs already in WORKDIR are reused. The camera of the prediction is the board calibration of
+# A 40-photo render takes 110–700 s and a 20-photo one 160–540 s on 2 cores shared with
+# other work (load 6–12), `legcal run` 8–300 s; renders and runs already in WORKDIR are
+# reused. The camera of the prediction is the board calibration of
 # the sample (`legcal run` writes it to WORKDIR/sample/camera.json first).
 set -euo pipefail
 cd "$(dirname "$0")/.."

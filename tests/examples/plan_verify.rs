@@ -9,8 +9,10 @@
 //! `out/axes.json` (intrinsics with the board calibration as prior); its limb residuals
 //! (widths projected out) against the covariance an ideal fit of `N` edge points of noise σ
 //! gives (`Var d_k = 4σ²/N`, `Cov(d₁, d₂) = −2σ²/N`) estimate σ: `σ̂² = Σ w dᵀΣ₁⁻¹d / dof`,
-//! `dof = 2·limbs − unknowns − 2·bars`, pooled over the renders. The prediction is made at
-//! that σ̂ (not scaled from 0.1 px: the intrinsics' prior does not scale with the edge noise).
+//! `dof = 2·limbs − unknowns − 2·bars`, pooled over the renders; and the information-
+//! equivalent noise, the uniform σ that gives the refinement's information under its own limb
+//! covariances, variance factor and weights. The prediction is made at each (not scaled from
+//! 0.1 px: the intrinsics' prior does not scale with the edge noise).
 //! It is given twice: made at the prior (what `legcal plan` printed before any photo), and at
 //! the truth (the same photos of the true mechanism from the true camera placement, what a
 //! perfect prior would predict). Beside it, for each render, the refinement's own bound at σ̂
