@@ -64,6 +64,11 @@ pub struct ViewResult {
     pub rejection: Option<String>,
     /// Pose of the board in the camera frame (for used views).
     pub cam_from_board: Option<Isometry3<f64>>,
+    /// The detected corners of a used view (px); empty for a rejected view.
+    pub corners_px: Vec<Vector2<f64>>,
+    /// Each corner's reprojection residual at the final model, projected minus detected (px,
+    /// the order of `corners_px`; NaN where a corner does not project).
+    pub residuals_px: Vec<Vector2<f64>>,
 }
 
 /// The calibrated camera and everything that tells how good it is.
@@ -260,6 +265,8 @@ pub fn calibrate(
             worst_px: f64::NAN,
             rejection: rejections[i].clone(),
             cam_from_board: None,
+            corners_px: Vec::new(),
+            residuals_px: Vec::new(),
         })
         .collect();
     let mut sum_sq = 0.0;
@@ -274,6 +281,16 @@ pub fn calibrate(
         views[i].rms_px = rms;
         views[i].worst_px = worst;
         views[i].cam_from_board = Some(fit.poses[k]);
+        views[i].corners_px = detections[i].corners.clone();
+        views[i].residuals_px = object
+            .iter()
+            .zip(&detections[i].corners)
+            .map(|(x, observed)| {
+                fit.camera
+                    .project(&(fit.poses[k] * x))
+                    .map_or(Vector2::repeat(f64::NAN), |p| p - observed)
+            })
+            .collect();
     }
     let rms_px = (sum_sq / count as f64).sqrt();
     let used_detections: Vec<&Detection> = used.iter().map(|&i| &detections[i]).collect();

@@ -8,12 +8,15 @@
 //! - [`calibrate`](mod@calibrate): OpenCV's calibration, automatic rejection of bad views,
 //!   per-view residuals, and the full covariance of the intrinsics (from our own Jacobians at
 //!   OpenCV's solution).
+//! - [`cross_validate`](mod@cross_validate): the intrinsics calibrated on two halves of the
+//!   views, to compare (mrcal's cross-validation).
 //! - [`pose`]: a board's pose from its corners and a calibrated camera (`solvePnP`).
 //! - [`run`](mod@run): the whole stage on a folder of photos.
 
 #![warn(missing_docs)]
 
 pub mod calibrate;
+pub mod cross_validate;
 pub mod detect;
 pub mod pose;
 pub mod run;
@@ -21,6 +24,7 @@ pub mod run;
 use std::path::{Path, PathBuf};
 
 pub use calibrate::{calibrate, Calibration, CalibrationOptions, ViewResult};
+pub use cross_validate::{cross_validate, CrossValidation};
 pub use detect::{
     detect_all, detect_in_region, detect_one, BoardSpec, Detection, DetectionOutcome, Region,
 };

@@ -7,8 +7,8 @@ use nalgebra::Vector2;
 
 use crate::detect::suggest_board_sizes;
 use crate::{
-    calibrate, detect_all, list_images, BoardSpec, Calibration, CalibrationOptions, CameraError,
-    DetectionOutcome,
+    calibrate, cross_validate, detect_all, list_images, BoardSpec, Calibration, CalibrationOptions,
+    CameraError, CrossValidation, DetectionOutcome,
 };
 
 /// Side of the cells that define the covered area, px.
@@ -44,6 +44,8 @@ pub struct CameraRun {
     pub skipped: Vec<(PathBuf, String)>,
     /// Files with an image extension in the folder.
     pub photos: usize,
+    /// The intrinsics calibrated on two halves of the used views, or why not.
+    pub cross_validation: Result<CrossValidation, String>,
 }
 
 /// Calibrates from the photos in `folder`; `progress` is called once per photo detected.
@@ -112,6 +114,7 @@ pub fn run(
         ..*options
     };
     let calibration = calibrate(&detections, board, &options)?;
+    let cross_validation = cross_validate(&detections, &calibration, board, &options);
     let uncertainty = summarise_uncertainty(&calibration).ok_or_else(|| {
         CameraError::Unusable("the projection uncertainty cannot be computed".to_string())
     })?;
@@ -120,6 +123,7 @@ pub fn run(
         calibration,
         uncertainty,
         skipped,
+        cross_validation,
     })
 }
 
