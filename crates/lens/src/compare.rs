@@ -36,11 +36,34 @@ pub struct ModelComparison {
 /// Compares two models over `grid` (pixels of model a). `None` when no grid pixel unprojects
 /// and projects in both models.
 pub fn compare_models(a: &Camera, b: &Camera, grid: &[Vector2<f64>]) -> Option<ModelComparison> {
-    let pairs: Vec<(Vector2<f64>, Vector3<f64>)> = grid
-        .iter()
-        .filter_map(|&q| Some((q, a.unproject(q)?)))
-        .filter(|(_, ray)| b.project(&Point3::from(*ray)).is_some())
-        .collect();
+    compare_models_at(a, b, grid, &[]).map(|(comparison, _)| comparison)
+}
+
+/// The difference of two models at one pixel, after the rotation fitted over the grid.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelDifference {
+    /// The query pixel (model a), px.
+    pub pixel: Vector2<f64>,
+    /// `|d(q)|`, px.
+    pub difference_px: f64,
+}
+
+/// [`compare_models`], and `|d(q)|` at each of `queries` with the rotation fitted over `grid`
+/// (queries that do not unproject in a or project in b are left out).
+pub fn compare_models_at(
+    a: &Camera,
+    b: &Camera,
+    grid: &[Vector2<f64>],
+    queries: &[Vector2<f64>],
+) -> Option<(ModelComparison, Vec<PixelDifference>)> {
+    let pairs_of = |pixels: &[Vector2<f64>]| -> Vec<(Vector2<f64>, Vector3<f64>)> {
+        pixels
+            .iter()
+            .filter_map(|&q| Some((q, a.unproject(q)?)))
+            .filter(|(_, ray)| b.project(&Point3::from(*ray)).is_some())
+            .collect()
+    };
+    let pairs = pairs_of(grid);
     if pairs.is_empty() {
         return None;
     }
@@ -64,14 +87,24 @@ pub fn compare_models(a: &Camera, b: &Camera, grid: &[Vector2<f64>]) -> Option<M
     let per_point: Vec<f64> = (0..pairs.len())
         .map(|i| Vector2::new(r[2 * i], r[2 * i + 1]).norm())
         .collect();
-    Some(ModelComparison {
+    let omega = Vector3::new(solution.x[0], solution.x[1], solution.x[2]);
+    let rotation = Rotation3::from_scaled_axis(omega);
+    let at_queries = pairs_of(queries)
+        .into_iter()
+        .filter_map(|(q, ray)| {
+            Some(PixelDifference {
+                pixel: q,
+                difference_px: (b.project(&Point3::from(rotation * ray))? - q).norm(),
+            })
+        })
+        .collect();
+    let comparison = ModelComparison {
         rms_px: (per_point.iter().map(|d| d * d).sum::<f64>() / per_point.len() as f64).sqrt(),
         worst_px: per_point.iter().fold(0.0f64, |m, &d| m.max(d)),
-        rotation_deg: Vector3::new(solution.x[0], solution.x[1], solution.x[2])
-            .norm()
-            .to_degrees(),
+        rotation_deg: omega.norm().to_degrees(),
         points: pairs.len(),
-    })
+    };
+    Some((comparison, at_queries))
 }
 
 /// Centres of the `cell_px`-sized cells of the image that hold at least one of `pixels`: the
@@ -226,6 +259,23 @@ mod tests {
         let zoomed = a.with_params(&params).unwrap();
         let c = compare_models(&a, &zoomed, &grid(&a)).unwrap();
         assert!(c.rms_px > 1.0, "{c:?}");
+    }
+
+    #[test]
+    fn differences_at_queries_are_those_of_the_grid_fit() {
+        // Queried at the grid itself, the per-pixel differences have the comparison's RMS.
+        let a = camera();
+        let mut params = a.params();
+        params[0] += 3.0;
+        params[4] += 0.01;
+        let b = a.with_params(&params).unwrap();
+        let g = grid(&a);
+        let (c, at) = compare_models_at(&a, &b, &g, &g).unwrap();
+        assert_eq!(at.len(), g.len());
+        let rms =
+            (at.iter().map(|d| d.difference_px.powi(2)).sum::<f64>() / at.len() as f64).sqrt();
+        assert!((rms - c.rms_px).abs() < 1e-9, "{rms} against {c:?}");
+        assert!(c.rms_px > 0.5, "{c:?}");
     }
 
     #[test]

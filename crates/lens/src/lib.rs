@@ -25,7 +25,8 @@
 mod compare;
 
 pub use compare::{
-    compare_models, covered_grid, projection_uncertainty, ModelComparison, PixelUncertainty,
+    compare_models, compare_models_at, covered_grid, projection_uncertainty, ModelComparison,
+    PixelDifference, PixelUncertainty,
 };
 
 use nalgebra::{DMatrix, Matrix2, Matrix2x3, Point3, Vector2, Vector3};
