@@ -47,6 +47,20 @@ pub struct ProjectionUncertainty {
     pub covered_fraction: f64,
 }
 
+/// The intrinsics calibrated on two halves of the used views (alternate photos) and compared
+/// across the image after the best aligning rotation, as mrcal cross-validates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CrossValidationRecord {
+    /// Views in each half.
+    pub views: [usize; 2],
+    /// RMS over the covered area of the two models' projection difference, px.
+    pub rms_px: f64,
+    /// Its largest over the covered area, px.
+    pub worst_px: f64,
+    /// The RMS difference the two halves' own covariances predict over that area, px.
+    pub predicted_rms_px: f64,
+}
+
 /// One photo's part in the calibration (a photo where the board was found).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ViewRecord {
@@ -116,6 +130,9 @@ pub struct CameraFile {
     /// The projection uncertainty this covariance implies.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub projection_uncertainty: Option<ProjectionUncertainty>,
+    /// The cross-validation of the intrinsics, when the calibration was made with enough views.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cross_validation: Option<CrossValidationRecord>,
     /// The board the photos showed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub board: Option<BoardRecord>,
@@ -224,6 +241,7 @@ impl CameraFile {
                     .collect()
             }),
             projection_uncertainty: None,
+            cross_validation: None,
             board: None,
             views: Vec::new(),
             skipped: Vec::new(),

@@ -272,6 +272,7 @@ impl Intrinsics {
             std: None,
             covariance: None,
             projection_uncertainty: None,
+            cross_validation: None,
             board: None,
             views: Vec::new(),
             skipped: Vec::new(),
