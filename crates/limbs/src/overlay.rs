@@ -3,6 +3,10 @@
 //! dots, the fitted limbs as lines two pixels wide (green for the first limb, cyan for the
 //! second) with the bar named beside its middle (`1+` is leg 1, side +1), and each bar not
 //! found drawn in red where it was predicted, with its name and a cross at its middle.
+//!
+//! [`zoomed_crop`]: a small square of a photo, its grey levels stretched and each pixel drawn
+//! as a `zoom × zoom` block, with polylines over it at the upscaled resolution, so that a
+//! fraction of a pixel between a measured and a predicted limb can be seen.
 
 use image::{Rgb, RgbImage};
 use nalgebra::Vector2;
@@ -153,6 +157,56 @@ pub fn draw(grey: &[u8], width: u32, height: u32, measured: &PhotoMeasurement) -
     image
 }
 
+/// Colour of the measured limbs in a [`zoomed_crop`] (the overlay's first limb's green).
+pub const MEASURED_LIMB: [u8; 3] = FIRST_LIMB;
+/// Colour of the predicted limbs in a [`zoomed_crop`] (magenta).
+pub const PREDICTED_LIMB: [u8; 3] = [255, 0, 255];
+
+/// The square of `grey` (`width × height`) of side `2·half_px + 1` px centred on the pixel
+/// nearest `centre` (clamped inside the photo), its grey levels stretched to its own darkest
+/// and brightest, upscaled `zoom` times by nearest neighbour, with each polyline (photo px)
+/// drawn one pixel wide over it in its colour. `None` when the photo is smaller than the square.
+pub fn zoomed_crop(
+    grey: &[u8],
+    (width, height): (u32, u32),
+    centre: Vector2<f64>,
+    half_px: u32,
+    zoom: u32,
+    polylines: &[(Vec<Vector2<f64>>, [u8; 3])],
+) -> Option<RgbImage> {
+    let side = 2 * half_px + 1;
+    if width < side || height < side || grey.len() < (width * height) as usize || zoom == 0 {
+        return None;
+    }
+    let clamp = |c: f64, size: u32| -> u32 {
+        let c = if c.is_finite() { c.round() } else { 0.0 };
+        (c.max(half_px as f64) as u32).min(size - 1 - half_px) - half_px
+    };
+    let (x0, y0) = (clamp(centre.x, width), clamp(centre.y, height));
+    let at = |x: u32, y: u32| grey[((y0 + y) * width + x0 + x) as usize];
+    let (mut lo, mut hi) = (u8::MAX, u8::MIN);
+    for y in 0..side {
+        for x in 0..side {
+            lo = lo.min(at(x, y));
+            hi = hi.max(at(x, y));
+        }
+    }
+    let span = (hi.saturating_sub(lo)).max(1) as f64;
+    let mut image = RgbImage::from_fn(side * zoom, side * zoom, |x, y| {
+        let v = ((at(x / zoom, y / zoom) - lo) as f64 / span * 255.0).round() as u8;
+        Rgb([v, v, v])
+    });
+    // Photo pixel p covers [p − ½, p + ½]: its block's centre is (p − origin + ½)·zoom − ½.
+    let origin = Vector2::new(x0 as f64, y0 as f64);
+    let to_crop =
+        |p: &Vector2<f64>| (p - origin).add_scalar(0.5) * zoom as f64 - Vector2::repeat(0.5);
+    for (points, colour) in polylines {
+        let upscaled: Vec<Vector2<f64>> = points.iter().map(to_crop).collect();
+        polyline(&mut image, &upscaled, *colour, 1);
+    }
+    Some(image)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -173,6 +227,33 @@ mod tests {
                 .all(|&(x, y)| (22..=38).contains(&x) && (10..=20).contains(&y)),
             "{lit:?}"
         );
+    }
+
+    #[test]
+    fn a_crop_is_zoomed_and_its_lines_land_on_the_pixels_they_cross() {
+        // A 40×30 ramp; a crop of 7×7 px around (20, 15), 4× zoomed.
+        let (w, h) = (40u32, 30u32);
+        let grey: Vec<u8> = (0..w * h).map(|i| (i % w) as u8 * 5).collect();
+        let vertical = vec![Vector2::new(20.0, 12.0), Vector2::new(20.0, 18.0)];
+        let crop = zoomed_crop(
+            &grey,
+            (w, h),
+            Vector2::new(20.2, 14.8),
+            3,
+            4,
+            &[(vertical, PREDICTED_LIMB)],
+        )
+        .unwrap();
+        assert_eq!(crop.dimensions(), (28, 28));
+        // Photo column 20 is crop column 3: its block is x 12..16, the line at its centre.
+        assert_eq!(crop.get_pixel(14, 14).0, PREDICTED_LIMB);
+        assert_ne!(crop.get_pixel(20, 14).0, PREDICTED_LIMB);
+        // The grey levels stretched: the crop's darkest column black, its brightest white.
+        assert_eq!(crop.get_pixel(0, 0).0, [0, 0, 0]);
+        assert_eq!(crop.get_pixel(27, 0).0, [255, 255, 255]);
+        // Near the border the square is moved inside; a photo too small gives none.
+        assert!(zoomed_crop(&grey, (w, h), Vector2::new(-5.0, 1e9), 3, 4, &[]).is_some());
+        assert!(zoomed_crop(&grey, (w, h), Vector2::zeros(), 20, 4, &[]).is_none());
     }
 
     #[test]
