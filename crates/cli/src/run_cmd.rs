@@ -196,8 +196,8 @@ pub fn run(args: &Args, ui: &Ui) -> Result<Outcome> {
 }
 
 /// About how many bytes a run's outputs take for `photos` leg photos: axes.json (33 KB a photo
-/// with its limb lines on the sample, 40 allowed), the overlays (68 KB a 1024×768 JPEG on the
-/// sample, 150 allowed) and 1 MB for the rest.
+/// with its limb lines on the sample, 40 allowed), the overlays (68 KB a 1024×768 JPEG and
+/// 11 KB a worst-bar crop on the sample, 150 allowed) and 1 MB for the rest.
 fn output_bytes(photos: usize, overlays: bool) -> u64 {
     let per_photo = if overlays { 40_000 + 150_000 } else { 40_000 };
     photos as u64 * per_photo + 1_000_000

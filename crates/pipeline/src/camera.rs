@@ -6,12 +6,15 @@
 use std::path::{Path, PathBuf};
 
 use legcal_camera::{BoardSpec, CalibrationOptions, CameraRun};
-use legcal_dataset::camera_file::{BoardRecord, ProjectionUncertainty, SkippedRecord, ViewRecord};
+use legcal_dataset::camera_file::{
+    BoardRecord, CrossValidationRecord, ProjectionUncertainty, SkippedRecord, ViewRecord,
+};
 use legcal_dataset::camera_formats::{self, CameraFormat};
 use legcal_dataset::config::BoardConfig;
 use legcal_dataset::{CameraFile, ToolStamp};
 use legcal_lens::CalibratedCamera;
 
+use crate::camera_section::{summarise_cross_validation, CrossValidationSummary};
 use crate::{Inputs, Observer, PipelineError};
 
 /// RMS reprojection error above which the calibration is flagged (exit code 1), px.
@@ -30,6 +33,8 @@ pub struct CameraStage {
     pub calibration: Option<legcal_camera::Calibration>,
     /// The file the camera was read from and its format, when it was not calibrated here.
     pub source: Option<(PathBuf, CameraFormat)>,
+    /// The intrinsics of two halves of the board views compared, or why not.
+    pub cross_validation: Result<CrossValidationSummary, String>,
 }
 
 impl CameraStage {
@@ -107,6 +112,10 @@ pub fn load(path: &Path) -> Result<CameraStage, PipelineError> {
         file,
         calibration: None,
         source: Some((path.to_path_buf(), format)),
+        cross_validation: Err(
+            "the camera was read from a file; a cross-validation needs the board photos"
+                .to_string(),
+        ),
     })
 }
 
@@ -142,12 +151,29 @@ pub fn calibrate(
     let result = legcal_camera::run(folder, board, &options, &|| observer.step());
     observer.end();
     let result = result.map_err(calibration_error)?;
-    let file = camera_file(&result, board, folder);
+    let cross_validation = result
+        .cross_validation
+        .as_ref()
+        .map_err(Clone::clone)
+        .and_then(|cv| summarise_cross_validation(cv, &result.uncertainty.grid));
+    let file = CameraFile {
+        cross_validation: cross_validation
+            .as_ref()
+            .ok()
+            .map(|cv| CrossValidationRecord {
+                views: cv.views,
+                rms_px: cv.comparison.rms_px,
+                worst_px: cv.comparison.worst_px,
+                predicted_rms_px: cv.predicted_rms_px,
+            }),
+        ..camera_file(&result, board, folder)
+    };
     Ok(CameraStage {
         intrinsics: result.calibration.intrinsics.clone(),
         file,
         calibration: Some(result.calibration),
         source: None,
+        cross_validation,
     })
 }
 

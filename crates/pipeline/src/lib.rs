@@ -10,21 +10,25 @@
 //! | four steps, refinement, second look | [`look::identify_and_look_again`] | [`look::Measured`] | [`look::Identified`] |
 //! | refinement in every treatment of the intrinsics | [`refinement::all_modes`] | photos, start | [`refinement::Modes`] |
 //! | validation | [`validation::validate`] | photos, models | [`validation::Validation`] |
+//! | worst bars | [`worst_bar::worst_bars`], [`worst_bar::write_crops`] | the refinement's limb residuals, photos | [`worst_bar::WorstBar`]s, crops beside the overlays |
 //! | result | [`RunResult`] | all of the above | `i4-params.json`, `report.html`, the printout |
 //!
 //! `legcal legs` runs the first look and [`look::identify_and_look_again`] (the same second
 //! look as `legcal run`), `legcal run` everything. Progress goes to an [`Observer`]; nothing
-//! here prints. The library writes only the overlays (while measuring, when asked); every other
-//! file is the caller's to write from the result.
+//! here prints. The library writes only the overlays (while measuring, when asked, and the
+//! worst bars' crops into `overlays/worst-bar/` after the refinement); every other file is the
+//! caller's to write from the result.
 
 #![warn(missing_docs)]
 
 pub mod camera;
+pub mod camera_section;
 pub mod look;
 mod plate_board;
 pub mod record;
 pub mod refinement;
 pub mod validation;
+pub mod worst_bar;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -393,16 +397,34 @@ fn run_collecting(
         &mut stages,
         observer,
     );
-    Ok(RunResult::new(
-        inputs,
-        options,
-        camera,
-        measured,
-        identified,
-        modes,
-        validation,
-        stages,
-        std::mem::take(warnings),
-        total.elapsed().as_secs_f64(),
-    ))
+    let mut worst_bars = worst_bar::worst_bars(&identified.refined);
+    if let Some(dir) = options.overlays.as_deref() {
+        let crop_warnings = stages.time_infallible(observer, "worst-bar crops", || {
+            worst_bar::write_crops(
+                &inputs.dataset,
+                &dir.join(worst_bar::CROP_FOLDER),
+                &camera.intrinsics.camera,
+                &inputs.config.legs.geometry(),
+                &identified.refined,
+                &measured.photos,
+                &mut worst_bars,
+            )
+        });
+        warnings.extend(crop_warnings);
+    }
+    Ok(RunResult {
+        worst_bars,
+        ..RunResult::new(
+            inputs,
+            options,
+            camera,
+            measured,
+            identified,
+            modes,
+            validation,
+            stages,
+            std::mem::take(warnings),
+            total.elapsed().as_secs_f64(),
+        )
+    })
 }

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::look::{overlay_name, scaled_photos, Identified, Measured, SecondLook};
 use crate::validation::Validation;
+use crate::worst_bar::{WorstBar, CROP_FOLDER};
 use crate::{CameraStage, Inputs, IntrinsicsMode, Modes, RunOptions, Stages, Truth};
 
 /// A posteriori variance factor of the limb residuals above which the result is flagged: the
@@ -131,6 +132,8 @@ pub struct RunResult {
     pub failed_gates: Vec<String>,
     /// Whether overlays were written (into `overlays/` beside the report).
     pub overlays: bool,
+    /// Each photo's worst bar, worst photo first (with its crop when overlays were written).
+    pub worst_bars: Vec<WorstBar>,
     /// Wall time of the whole run (s).
     pub seconds: f64,
 }
@@ -182,6 +185,7 @@ impl RunResult {
             downweighted,
             failed_gates,
             overlays: options.overlays.is_some(),
+            worst_bars: Vec::new(),
             seconds,
         }
     }
@@ -271,6 +275,7 @@ impl RunResult {
             dataset: self.dataset.clone(),
             command_line,
             camera: crate::camera::table(file),
+            camera_section: crate::camera_section::section(&self.camera),
             params: self.param_rows(),
             nuisance: nuisance_rows(refined),
             variance_factor: refined.variance_factor,
@@ -348,6 +353,20 @@ impl RunResult {
                 downweighted: p.downweighted,
                 overlay: overlay_dir
                     .map(|d| format!("{d}/{}", escape_link(&overlay_name(&p.image, "jpg")))),
+                worst_bar: self
+                    .worst_bars
+                    .iter()
+                    .find(|w| w.image == p.image)
+                    .map(|w| html::WorstBarRow {
+                        bar: w.bar.to_string(),
+                        limb: w.limb,
+                        residual_px: w.residual_px,
+                        downweighted: w.downweighted,
+                        crop: w
+                            .crop
+                            .as_ref()
+                            .map(|c| format!("overlays/{CROP_FOLDER}/{}", escape_link(c))),
+                    }),
             })
             .collect()
     }

@@ -5,6 +5,7 @@
 
 use std::fmt::Write;
 
+use crate::camera::{write_section, CameraSection};
 use crate::validate::{DisplacementTable, LateralTable, Straightness};
 
 /// One parameter (m).
@@ -68,6 +69,24 @@ pub struct PhotoRow {
     pub downweighted: usize,
     /// Relative link to its overlay.
     pub overlay: Option<String>,
+    /// Its worst bar, when it has limb residuals.
+    pub worst_bar: Option<WorstBarRow>,
+}
+
+/// A photo's worst bar: the one whose measured limb end lies farthest from the refined model's
+/// limb.
+#[derive(Clone, Debug)]
+pub struct WorstBarRow {
+    /// The bar, as shown (`leg 2 side -1`).
+    pub bar: String,
+    /// Its limb with that end (1 or 2).
+    pub limb: usize,
+    /// The end's signed distance from the predicted limb (px, positive towards the bar).
+    pub residual_px: f64,
+    /// Whether the refinement down-weighted that limb.
+    pub downweighted: bool,
+    /// Relative link to its zoomed crop, when written.
+    pub crop: Option<String>,
 }
 
 /// Everything the page shows.
@@ -79,6 +98,8 @@ pub struct ReportInput {
     pub command_line: String,
     /// The camera's summary: (what, value as shown).
     pub camera: Vec<(String, String)>,
+    /// The camera section's pictures.
+    pub camera_section: CameraSection,
     /// The seven parameters.
     pub params: Vec<ParamRow>,
     /// The nuisance unknowns: (name, estimate ± std as shown).
@@ -136,7 +157,7 @@ pub struct Identifiability {
 
 const PARAM_NAMES: [&str; 7] = ["H", "q02", "q03", "q04", "S", "D", "L"];
 
-fn escape(text: &str) -> String {
+pub(crate) fn escape(text: &str) -> String {
     text.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
@@ -187,38 +208,73 @@ fn histogram_svg(values: &[f64], label: &str) -> String {
     svg
 }
 
-/// Horizontal bars of per-photo RMS (px), worst first.
-fn photo_bars_svg(photos: &[PhotoRow]) -> String {
+/// One bar of [`bars_svg`].
+#[derive(Clone, Debug)]
+pub(crate) struct BarRow {
+    /// What the bar is of (a photo's name).
+    pub label: String,
+    /// Its length (px); `None` draws no bar and says "rejected".
+    pub value: Option<f64>,
+    /// Drawn red instead of blue.
+    pub highlight: bool,
+}
+
+/// Horizontal bars (px), in the order given, each value as text of class `class`.
+pub(crate) fn bars_svg(rows: &[BarRow], class: &str) -> String {
     let row_h = 14.0;
     let (width, margin) = (560.0, 130.0);
-    let height = row_h * photos.len() as f64 + 20.0;
-    let peak = photos.iter().map(|p| p.rms_px).fold(1e-6, f64::max);
+    let height = row_h * rows.len() as f64 + 20.0;
+    let peak = rows.iter().filter_map(|r| r.value).fold(1e-6, f64::max);
     let mut svg = format!(
         r#"<svg width="{width}" height="{height}" xmlns="http://www.w3.org/2000/svg"><rect width="100%" height="100%" fill="white"/>"#
     );
-    for (i, p) in photos.iter().enumerate() {
+    for (i, row) in rows.iter().enumerate() {
         let y = 5.0 + i as f64 * row_h;
-        let w = (width - margin - 60.0) * p.rms_px / peak;
         let _ = write!(
             svg,
-            r##"<text x="{:.0}" y="{:.1}" font-size="10" text-anchor="end">{}</text><rect x="{margin}" y="{:.1}" width="{w:.1}" height="{:.1}" fill="{}"/><text x="{:.1}" y="{:.1}" font-size="10">{:.3}</text>"##,
+            r#"<text x="{:.0}" y="{:.1}" font-size="10" text-anchor="end">{}</text>"#,
             margin - 4.0,
             y + 10.0,
-            escape(&p.image),
-            y + 2.0,
-            row_h - 4.0,
-            if p.downweighted > 0 {
-                "#c0504d"
-            } else {
-                "#4a78b5"
-            },
-            margin + w + 4.0,
-            y + 10.0,
-            p.rms_px
+            escape(&row.label)
         );
+        match row.value {
+            Some(value) => {
+                let w = (width - margin - 60.0) * value / peak;
+                let fill = if row.highlight { "#c0504d" } else { "#4a78b5" };
+                let _ = write!(
+                    svg,
+                    r#"<rect x="{margin}" y="{:.1}" width="{w:.1}" height="{:.1}" fill="{fill}"/><text class="{class}" x="{:.1}" y="{:.1}" font-size="10">{value:.3}</text>"#,
+                    y + 2.0,
+                    row_h - 4.0,
+                    margin + w + 4.0,
+                    y + 10.0
+                );
+            }
+            None => {
+                let _ = write!(
+                    svg,
+                    r##"<text x="{:.1}" y="{:.1}" font-size="10" fill="#888">rejected</text>"##,
+                    margin + 4.0,
+                    y + 10.0
+                );
+            }
+        }
     }
     svg.push_str("</svg>");
     svg
+}
+
+/// Horizontal bars of per-photo RMS (px), worst first; red: a limb down-weighted.
+fn photo_bars_svg(photos: &[PhotoRow]) -> String {
+    let rows: Vec<BarRow> = photos
+        .iter()
+        .map(|p| BarRow {
+            label: p.image.clone(),
+            value: Some(p.rms_px),
+            highlight: p.downweighted > 0,
+        })
+        .collect();
+    bars_svg(&rows, "photo-rms")
 }
 
 /// The page: every section in reading order.
@@ -359,12 +415,17 @@ fn write_parameters(page: &mut String, input: &ReportInput) {
 fn write_camera(page: &mut String, input: &ReportInput) {
     let _ = write!(
         page,
-        "<h2>The camera</h2><table>{}</table><h3>Treatments of the intrinsics in the refinement</h3><p>Chosen: <b>{}</b>. The board calibration gives the focal length to ±{:.2e} (relative).</p><table><tr><th>intrinsics</th><th>focal scale ± std</th>",
+        "<h2>The camera</h2><table>{}</table>",
         input
             .camera
             .iter()
             .map(|(k, v)| format!("<tr><td>{}</td><td>{}</td></tr>", escape(k), escape(v)))
-            .collect::<String>(),
+            .collect::<String>()
+    );
+    write_section(page, &input.camera_section);
+    let _ = write!(
+        page,
+        "<h3>Treatments of the intrinsics in the refinement</h3><p>Chosen: <b>{}</b>. The board calibration gives the focal length to ±{:.2e} (relative).</p><table><tr><th>intrinsics</th><th>focal scale ± std</th>",
         escape(&input.chosen_mode),
         input.focal_prior_std
     );
@@ -420,14 +481,17 @@ fn write_residuals(page: &mut String, input: &ReportInput) {
         histogram_svg(&input.limb_residuals_px, "px"),
         photo_bars_svg(&input.photos)
     );
-    page.push_str("<table><tr><th>photo</th><th>limbs</th><th>RMS px</th><th>worst px</th><th>down-weighted</th><th>overlay</th></tr>");
+    page.push_str("<table><tr><th>photo</th><th>limbs</th><th>RMS px</th><th>worst px</th><th>worst bar</th><th>down-weighted</th><th>overlay</th></tr>");
     for p in &input.photos {
         let link = p.overlay.as_ref().map_or(String::new(), |o| {
             format!(r#"<a href="{}">overlay</a>"#, escape(o))
         });
+        let worst = p.worst_bar.as_ref().map_or(String::new(), |w| {
+            format!("{}, limb {}", escape(&w.bar), w.limb)
+        });
         let _ = write!(
             page,
-            "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{:.3}</td><td>{}</td><td>{link}</td></tr>",
+            "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{:.3}</td><td>{worst}</td><td>{}</td><td>{link}</td></tr>",
             escape(&p.image),
             p.limbs,
             p.rms_px,
@@ -436,6 +500,7 @@ fn write_residuals(page: &mut String, input: &ReportInput) {
         );
     }
     page.push_str("</table>");
+    write_worst_bars(page, &input.photos);
     if !input.downweighted.is_empty() {
         page.push_str("<h3>Limb lines down-weighted as outliers</h3><ul>");
         for d in &input.downweighted {
@@ -450,6 +515,43 @@ fn write_residuals(page: &mut String, input: &ReportInput) {
             escape(&input.excluded.join(", "))
         );
     }
+}
+
+/// The zoomed crops of each photo's worst bar, worst photo first.
+fn write_worst_bars(page: &mut String, photos: &[PhotoRow]) {
+    let crops: Vec<(&PhotoRow, &WorstBarRow, &String)> = photos
+        .iter()
+        .filter_map(|p| {
+            let w = p.worst_bar.as_ref()?;
+            Some((p, w, w.crop.as_ref()?))
+        })
+        .collect();
+    if crops.is_empty() {
+        if photos.iter().any(|p| p.worst_bar.is_some()) {
+            page.push_str("<p>No crops of the worst bars: the overlays were not written (<code>--no-overlays</code>).</p>");
+        }
+        return;
+    }
+    page.push_str(r#"<h3>Each photo's worst bar, zoomed</h3><p>Around the limb end farthest from the refined model's limb line, 41 × 41 photo pixels shown 4× (grey levels stretched): green, the measured limbs (the lines fitted to the edge points); magenta, the limbs the refined parameters and camera pose predict. The distance of that end, px (positive: towards the bar), under each crop; worst photo first.</p><div style="display:flex;flex-wrap:wrap;gap:8px">"#);
+    for (p, w, crop) in crops {
+        let _ = write!(
+            page,
+            r#"<figure style="margin:0;width:164px;font-size:11px"><img src="{}" width="164" height="164" alt="{} in {}"><figcaption>{}<br>{}, limb {}: <span class="worst-residual">{:+.3}</span> px{}</figcaption></figure>"#,
+            escape(crop),
+            escape(&w.bar),
+            escape(&p.image),
+            escape(&p.image),
+            escape(&w.bar),
+            w.limb,
+            w.residual_px,
+            if w.downweighted {
+                " (down-weighted)"
+            } else {
+                ""
+            }
+        );
+    }
+    page.push_str("</div>");
 }
 
 /// Table 3: the plate displacements between photos (mm), measured against each model's.

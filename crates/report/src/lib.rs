@@ -5,8 +5,11 @@
 //!   a board on the plate, against the direct model) and Table 4 (the straightness, through
 //!   the direct model, of a line the plate followed).
 //! - [`html`]: `report.html`, one self-contained page with inline SVG plots.
+//! - [`camera`](mod@camera): the report's camera section as pictures (per-view RMS, corner
+//!   residuals, projection uncertainty and coverage, cross-validation).
 
 #![warn(missing_docs)]
 
+pub mod camera;
 pub mod html;
 pub mod validate;
