@@ -81,6 +81,7 @@ fn the_sample_is_calibrated_within_a_tenth_of_a_millimetre() {
         assert!(report.contains(part), "report.html lacks {part:?}");
     }
     assert!(out.join("overlays/legs_0001.jpg").is_file());
+    the_reports_pictures_are_valid_svg_and_carry_the_runs_numbers(&report, &out, sample);
 
     // i4-params.json reads back as the pipeline's typed record.
     let record: legcal_pipeline::record::RunParamsFile =
@@ -153,6 +154,163 @@ fn the_sample_is_calibrated_within_a_tenth_of_a_millimetre() {
     assert!(
         message.contains("--force") && message.contains("exists"),
         "{message}"
+    );
+}
+
+/// The outermost `<svg>…</svg>` elements of a page (an SVG may nest another).
+fn svgs(page: &str) -> Vec<&str> {
+    let mut found = Vec::new();
+    let (mut depth, mut start) = (0usize, 0usize);
+    let mut at = 0;
+    while let Some(next) = page[at..].find('<') {
+        let i = at + next;
+        if page[i..].starts_with("<svg") {
+            if depth == 0 {
+                start = i;
+            }
+            depth += 1;
+        } else if page[i..].starts_with("</svg>") {
+            depth = depth.checked_sub(1).expect("an </svg> without its start");
+            if depth == 0 {
+                found.push(&page[start..i + 6]);
+            }
+        }
+        at = i + 1;
+    }
+    assert_eq!(depth, 0, "an <svg> without its end");
+    found
+}
+
+/// The texts of the elements of class `class` in `svg`.
+fn texts_of(svg: &roxmltree::Document, class: &str) -> Vec<String> {
+    svg.descendants()
+        .filter(|n| n.attribute("class") == Some(class))
+        .filter_map(|n| n.text())
+        .map(str::to_string)
+        .collect()
+}
+
+/// Every SVG of the report parses as XML; the board views' RMS shown are camera.json's, the
+/// uncertainty map's range is the one the camera stage computes again from the sample's boards,
+/// the cross-validation's figures are camera.json's, and each worst-bar crop is written and its
+/// figure is its photo's worst limb residual in i4-params.json.
+fn the_reports_pictures_are_valid_svg_and_carry_the_runs_numbers(
+    report: &str,
+    out: &std::path::Path,
+    sample: &str,
+) {
+    let pictures = svgs(report);
+    assert!(
+        pictures.len() >= 6,
+        "{} SVGs in report.html",
+        pictures.len()
+    );
+    let parsed: Vec<roxmltree::Document> = pictures
+        .iter()
+        .map(|svg| roxmltree::Document::parse(svg).unwrap_or_else(|e| panic!("{e}: {svg:.200}")))
+        .collect();
+    let all =
+        |class: &str| -> Vec<String> { parsed.iter().flat_map(|d| texts_of(d, class)).collect() };
+
+    let camera: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("camera.json")).unwrap()).unwrap();
+    let views_rms: Vec<String> = camera["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|v| v["used"].as_bool().unwrap())
+        .map(|v| format!("{:.3}", v["rms_px"].as_f64().unwrap()))
+        .collect();
+    assert_eq!(
+        all("view-rms"),
+        views_rms,
+        "per-view RMS against camera.json"
+    );
+
+    // The camera stage once more on the sample's boards: the maps are the run's.
+    let inputs = legcal_pipeline::Inputs::load(std::path::Path::new(sample)).unwrap();
+    let board = legcal_pipeline::camera::calibration_board(&inputs).unwrap();
+    let stage = legcal_pipeline::camera::calibrate(
+        &std::path::Path::new(sample).join("camera"),
+        &board,
+        false,
+        &legcal_pipeline::Silent,
+    )
+    .unwrap();
+    let section = legcal_pipeline::camera_section::section(&stage);
+    let (lo, hi) = section.uncertainty.as_ref().unwrap().range().unwrap();
+    let (cv_lo, cv_hi) = section
+        .cross_validation
+        .as_ref()
+        .unwrap()
+        .map
+        .range()
+        .unwrap();
+    assert_eq!(
+        all("legend-min"),
+        [format!("{lo:.3}"), format!("{cv_lo:.3}")],
+        "the maps' smallest values"
+    );
+    assert_eq!(
+        all("legend-max"),
+        [format!("{hi:.3}"), format!("{cv_hi:.3}")],
+        "the maps' largest values"
+    );
+    let uncertainty = &camera["projection_uncertainty"];
+    let cv = &camera["cross_validation"];
+    for figure in [
+        format!(
+            "At the image centre {:.3} px",
+            uncertainty["centre_px"].as_f64().unwrap()
+        ),
+        format!("differ by {:.3} px RMS", cv["rms_px"].as_f64().unwrap()),
+        format!("({:.3} px)", cv["predicted_rms_px"].as_f64().unwrap()),
+    ] {
+        assert!(report.contains(&figure), "report.html lacks {figure:?}");
+    }
+    let scatter_rms = all("scatter-rms");
+    assert_eq!(
+        scatter_rms,
+        [format!("{:.3}", camera["rms_px"].as_f64().unwrap())],
+        "the corner residuals' RMS against camera.json's"
+    );
+
+    // The worst-bar crops: one per photo, written, linked, each figure its photo's worst.
+    let params: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("i4-params.json")).unwrap())
+            .unwrap();
+    let photos = params["residuals"]["refinement"]["photos"]
+        .as_array()
+        .unwrap();
+    for photo in photos {
+        let image = photo["image"].as_str().unwrap();
+        let crop = format!(
+            "overlays/worst-bar/{}",
+            image.replace('_', "__").replace('/', "_")
+        );
+        assert!(out.join(&crop).is_file(), "{crop} not written");
+        assert!(
+            report.contains(&format!("src=\"{crop}\"")),
+            "{crop} not shown"
+        );
+    }
+    let shown: Vec<&str> = report
+        .split("class=\"worst-residual\">")
+        .skip(1)
+        .map(|rest| {
+            rest.split('<')
+                .next()
+                .unwrap()
+                .trim_start_matches(['+', '-'])
+        })
+        .collect();
+    let worst: Vec<String> = photos
+        .iter()
+        .map(|p| format!("{:.3}", p["worst_px"].as_f64().unwrap()))
+        .collect();
+    assert_eq!(
+        shown, worst,
+        "the crops' figures against i4-params.json's worst_px"
     );
 }
 
