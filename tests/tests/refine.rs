@@ -172,8 +172,13 @@ fn a_prior_on_the_intrinsics_is_sharpened_by_the_leg_photos() {
     for i in 0..9 {
         covariance[(i, i)] = if i < 4 { 0.25 } else { 1e-10 };
     }
-    let (refined, _, made) =
-        refine_exact(Intrinsics::Prior { camera, covariance }, PRIOR_TOLERANCE_M);
+    let (refined, _, made) = refine_exact(
+        Intrinsics::Prior {
+            camera: camera.clone(),
+            covariance,
+        },
+        PRIOR_TOLERANCE_M,
+    );
     let prior_std = 0.5 / FOCAL_PX;
     let std = refined.focal_scale_std.unwrap();
     assert!(
@@ -187,7 +192,31 @@ fn a_prior_on_the_intrinsics_is_sharpened_by_the_leg_photos() {
         std < prior_std / 2.0,
         "focal scale std {std:e} vs prior {prior_std:e}"
     );
+    // The camera as refined is the one the limb lines were made with (the worst-bar crops
+    // once drew the prediction with the board calibration's camera, 4.5 px off on Mitsuba).
+    let refined_camera = refined.camera(&camera);
+    let true_fx = FOCAL_PX * (1.0 + made.focal_scale);
+    assert!(
+        (refined_camera.fx - true_fx).abs()
+            < PRIOR_SCALE_RELATIVE_TOLERANCE * made.focal_scale * FOCAL_PX,
+        "refined fx {} vs true {true_fx}",
+        refined_camera.fx
+    );
+    for (refined_c, calibrated_c, shift) in [
+        (refined_camera.cx, camera.cx, made.principal_shift_px[0]),
+        (refined_camera.cy, camera.cy, made.principal_shift_px[1]),
+    ] {
+        assert!(
+            (refined_c - calibrated_c - shift).abs() < PRINCIPAL_TOLERANCE_PX,
+            "refined principal point moved by {} px, the truth by {shift} px",
+            refined_c - calibrated_c
+        );
+    }
 }
+
+/// Largest error of the refined principal point when the intrinsics carry a prior, px (measured
+/// 0.0005 px; the shift made is 0.8 and −0.5 px).
+const PRINCIPAL_TOLERANCE_PX: f64 = 0.005;
 
 /// Each bar's apparent width off by up to this much (px, uniform, both limbs outwards), on top
 /// of a radius 2.5 % off, a common edge bias and [`SIDE_OFFSET_PX`]: what physically based

@@ -2,9 +2,11 @@
 //! limb end lies farthest from the refined model's limb line (the largest |limb residual| of
 //! the refinement, the bar's edge offset included when the widths are free), a square of
 //! `2·CROP_HALF_PX + 1` photo pixels around that end, upscaled `CROP_ZOOM` times, with the
-//! measured limbs (green: the lines fitted to the edge points, between their end points) and
-//! the predicted ones (magenta: the refined parameters and camera pose, the refined effective
-//! radius, the board calibration's intrinsics) drawn over it.
+//! measured limbs (green: the lines fitted to the edge points, between their end points, in the
+//! photo's pixels) and the predicted ones (magenta: the refined parameters, camera pose,
+//! effective radius and intrinsics, and with the widths free the bar's edge offset in that
+//! photo, its taper left out) drawn over it: the limb lines the refinement measured the
+//! residual against.
 
 use std::path::Path;
 
@@ -42,6 +44,8 @@ pub struct WorstBar {
     pub residual_px: f64,
     /// Whether the refinement down-weighted that limb as an outlier.
     pub downweighted: bool,
+    /// The bar's edge offset in this photo with the widths free (px, outwards), else 0.
+    pub offset_px: f64,
     /// The crop's file name in `overlays/worst-bar/`, when it was written.
     pub crop: Option<String>,
 }
@@ -67,6 +71,11 @@ pub fn worst_bars(refined: &Refined) -> Vec<WorstBar> {
                     end,
                     residual_px: r,
                     downweighted: l.weight < 1.0,
+                    offset_px: refined
+                        .width_offsets
+                        .iter()
+                        .find(|o| o.image == l.image && o.bar == l.bar)
+                        .map_or(0.0, |o| o.offset_px),
                     crop: None,
                 })
         })
@@ -89,7 +98,7 @@ fn measured_limb(camera: &Camera, ends: &[Vector2<f64>; 2]) -> Vec<Vector2<f64>>
 fn write_crop(
     dataset: &Path,
     dir: &Path,
-    camera: &Camera,
+    (camera, refined_camera): (&Camera, &Camera),
     prior: &Prior,
     photo: &Photo,
     worst: &WorstBar,
@@ -109,7 +118,7 @@ fn write_crop(
             camera.project(&Point3::new(p.x, p.y, 1.0))
         })
         .ok_or("the limb's worst end does not project")?;
-    let predicted = predict(camera, prior, &photo.q).map_err(|e| e.to_string())?;
+    let predicted = predict(refined_camera, prior, &photo.q).map_err(|e| e.to_string())?;
     let stations = predicted
         .iter()
         .find(|b| b.leg == worst.bar.leg && b.side == worst.bar.side)
@@ -120,7 +129,7 @@ fn write_crop(
         .map(|sign| {
             let limb = stations
                 .iter()
-                .map(|s| s.centre + s.normal * (sign * s.half_width))
+                .map(|s| s.centre + s.normal * (sign * (s.half_width + worst.offset_px)))
                 .collect();
             (limb, PREDICTED_LIMB)
         })
@@ -143,7 +152,8 @@ fn write_crop(
 }
 
 /// Writes the crop of each photo's worst bar into `dir` (created), predicted from `refined`
-/// with `legs`; sets each `crop` written, and returns a warning per crop that could not be.
+/// with `legs` and the camera refined from `camera` (the board calibration); sets each `crop`
+/// written, and returns a warning per crop that could not be.
 pub fn write_crops(
     dataset: &Path,
     dir: &Path,
@@ -168,6 +178,7 @@ pub fn write_crops(
         cam_from_base: refined.cam_from_base,
         refined: true,
     };
+    let refined_camera = refined.camera(camera);
     let outcomes: Vec<Result<String, String>> = worst
         .par_iter()
         .map(|w| {
@@ -175,7 +186,7 @@ pub fn write_crops(
                 .iter()
                 .find(|p| p.image == w.image)
                 .ok_or("not among the measured photos")?;
-            write_crop(dataset, dir, camera, &prior, photo, w)
+            write_crop(dataset, dir, (camera, &refined_camera), &prior, photo, w)
         })
         .collect();
     let mut warnings = Vec::new();

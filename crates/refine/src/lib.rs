@@ -417,6 +417,29 @@ pub struct Refined {
     pub covariance: DMatrix<f64>,
 }
 
+impl Refined {
+    /// The camera as refined from `calibrated` (the board calibration the refinement started
+    /// from): with the prior treatment each intrinsic moved by its change, with the free one
+    /// the focal lengths scaled by `1 + κ` and the principal point shifted; `calibrated` itself
+    /// when the intrinsics were held, or when the moved intrinsics are not a camera.
+    pub fn camera(&self, calibrated: &legcal_lens::Camera) -> legcal_lens::Camera {
+        let mut params = calibrated.params();
+        if !self.intrinsics_change.is_empty() {
+            for (p, change) in params.iter_mut().zip(&self.intrinsics_change) {
+                *p += change.value;
+            }
+        } else if self.focal_scale_std.is_some() {
+            params[0] *= 1.0 + self.focal_scale;
+            params[1] *= 1.0 + self.focal_scale;
+            params[2] += self.principal_shift_px[0];
+            params[3] += self.principal_shift_px[1];
+        }
+        calibrated
+            .with_params(&params)
+            .unwrap_or_else(|_| calibrated.clone())
+    }
+}
+
 /// One limb line, ready to be compared with the model.
 struct Measurement {
     photo: usize,
