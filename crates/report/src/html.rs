@@ -532,7 +532,7 @@ fn write_worst_bars(page: &mut String, photos: &[PhotoRow]) {
         }
         return;
     }
-    page.push_str(r#"<h3>Each photo's worst bar, zoomed</h3><p>Around the limb end farthest from the refined model's limb line, 41 × 41 photo pixels shown 4× (grey levels stretched): green, the measured limbs (the lines fitted to the edge points); magenta, the limbs the refined parameters and camera pose predict. The distance of that end, px (positive: towards the bar), under each crop; worst photo first.</p><div style="display:flex;flex-wrap:wrap;gap:8px">"#);
+    page.push_str(r#"<h3>Each photo's worst bar, zoomed</h3><p>Around the limb end farthest from the refined model's limb line, 41 × 41 photo pixels shown 4× (grey levels stretched): green, the measured limbs (the lines fitted to the edge points); magenta, the limbs the refinement measured them against (the refined parameters, camera pose, bar radius and intrinsics, and with the widths free the bar's edge offset in that photo). The distance of that end, px (positive: towards the bar), under each crop; worst photo first.</p><div style="display:flex;flex-wrap:wrap;gap:8px">"#);
     for (p, w, crop) in crops {
         let _ = write!(
             page,
