@@ -2,13 +2,14 @@
 # Installs the system packages legcal needs to build and test, once.
 # Idempotent: a package already installed is left alone; nothing runs when all are present.
 #   libopencv-dev clang libclang-dev  build the `opencv` crate against Debian's OpenCV 4.6
+#   libopencv-contrib-dev             OpenCV's aruco module (ChArUco boards), a contrib module
 #   opencv-doc                        the 13 real checkerboard photos the camera tests use, and
 #                                     left_intrinsics.yml, an OpenCV-written camera file
 #   python3-mrcal python3-yaml        the camera-file tests: mrcal loads and projects the
 #                                     camera.cameramodel legcal writes, PyYAML reads camera-ros.yaml
 set -euo pipefail
 
-packages=(libopencv-dev clang libclang-dev opencv-doc python3-mrcal python3-yaml)
+packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev opencv-doc python3-mrcal python3-yaml)
 missing=()
 for p in "${packages[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then

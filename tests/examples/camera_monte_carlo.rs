@@ -19,16 +19,8 @@ fn main() {
         .and_then(|a| a.parse().ok())
         .unwrap_or(8);
     let camera = legcal_tests::lens_camera();
-    let board = Board {
-        cols: 9,
-        rows: 6,
-        square: 0.03,
-    };
-    let spec = BoardSpec {
-        cols: 9,
-        rows: 6,
-        square: 0.03,
-    };
+    let board = Board::chessboard(9, 6, 0.03);
+    let spec = BoardSpec::chessboard(9, 6, 0.03);
     let rays = RayMap::new(&camera, 3);
     let sensor = Sensor {
         blur_sigma_px: 0.7,

@@ -7,11 +7,7 @@ fn main() {
         .nth(1)
         .unwrap_or_else(|| "board.png".to_string());
     let camera = legcal_tests::lens_camera();
-    let board = Board {
-        cols: 9,
-        rows: 6,
-        square: 0.03,
-    };
+    let board = Board::chessboard(9, 6, 0.03);
     let poses = board_poses(&camera, &board, 30, (0.45, 0.9), 35.0, 7).expect("poses");
     let rays = RayMap::new(&camera, 3);
     let pixels = render(

@@ -55,6 +55,7 @@ impl ErrorStats {
         text
     }
 }
+pub mod boards;
 pub mod limbs_eval;
 
 /// The camera of the synthetic camera tests: 1024×768, a 3.6 mm lens (fx 780, fy 782 px),

@@ -21,11 +21,7 @@ fn truth() -> Camera {
 #[test]
 fn calibrated_model_matches_the_true_one_within_its_reported_uncertainty() {
     let camera = truth();
-    let board = Board {
-        cols: 9,
-        rows: 6,
-        square: 0.03,
-    };
+    let board = Board::chessboard(9, 6, 0.03);
     let poses = board_poses(&camera, &board, VIEWS, (0.45, 0.9), 35.0, 7).unwrap();
     let rays = RayMap::new(&camera, 3);
     let sensor = Sensor {
@@ -40,11 +36,7 @@ fn calibrated_model_matches_the_true_one_within_its_reported_uncertainty() {
             .save(dir.path().join(format!("board{k:02}.png")))
             .unwrap();
     }
-    let spec = BoardSpec {
-        cols: 9,
-        rows: 6,
-        square: 0.03,
-    };
+    let spec = BoardSpec::chessboard(9, 6, 0.03);
     let result = run(dir.path(), &spec, &CalibrationOptions::default(), &|| {}).unwrap();
     let calibrated = &result.calibration.intrinsics.camera;
     let used = result.calibration.views.iter().filter(|v| v.used).count();

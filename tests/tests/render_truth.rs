@@ -144,11 +144,7 @@ fn rendered_board_corners_sit_on_the_projected_corners() {
     // as a line from edge crossings between the corners and the lines intersected.
     let camera = Camera::new(800, 600, 700.0, 702.0, 401.3, 297.8, &[0.0; 5]).unwrap();
     let rays = RayGrid::new(&camera);
-    let board = Board {
-        cols: 9,
-        rows: 6,
-        square: 0.03,
-    };
+    let board = Board::chessboard(9, 6, 0.03);
     let mut errors = Vec::new();
     for (k, (roll, pitch, yaw)) in [(0.25, -0.2, 0.3), (-0.3, 0.15, -0.5), (0.1, 0.35, 0.9)]
         .into_iter()
@@ -168,7 +164,7 @@ fn rendered_board_corners_sit_on_the_projected_corners() {
                     )),
                 },
                 surface: Surface::Checker {
-                    board,
+                    board: board.clone(),
                     dark: 0.0,
                     light: 1.0,
                 },

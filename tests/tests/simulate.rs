@@ -78,7 +78,10 @@ fn a_rendered_dataset_has_the_layout_and_the_same_bytes_on_any_thread_count() {
 
     // The files read back with the dataset crate, and legs.csv names every photo.
     let config = I4Config::load(&one.join("i4.toml")).unwrap();
-    assert_eq!(config.calibration_board.unwrap().inner_corners, [9, 6]);
+    assert_eq!(
+        config.calibration_board.unwrap().inner_corner_grid(),
+        [9, 6]
+    );
     assert!(config.plate_board.is_some() && config.camera_prior.is_some());
     let rows = legs_csv::load(&one.join("legs.csv")).unwrap();
     assert_eq!(rows.len(), 9);

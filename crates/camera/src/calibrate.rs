@@ -93,15 +93,16 @@ fn run_opencv(
     size: (u32, u32),
     options: &CalibrationOptions,
 ) -> Result<OpenCvFit, CameraError> {
-    let object: Vector<Point3f> = board
-        .object_points()
-        .iter()
-        .map(|p| Point3f::new(p.x as f32, p.y as f32, p.z as f32))
-        .collect();
     let mut object_points: Vector<Vector<Point3f>> = Vector::new();
     let mut image_points: Vector<Vector<Point2f>> = Vector::new();
     for detection in detections {
-        object_points.push(object.clone());
+        object_points.push(
+            detection
+                .object_points(board)
+                .iter()
+                .map(|p| Point3f::new(p.x as f32, p.y as f32, p.z as f32))
+                .collect(),
+        );
         image_points.push(
             detection
                 .corners
@@ -220,7 +221,8 @@ pub fn calibrate(
             other_size: other.size,
         });
     }
-    let object = board.object_points();
+    let objects: Vec<Vec<Point3<f64>>> =
+        detections.iter().map(|d| d.object_points(board)).collect();
     let mut rejections: Vec<Option<String>> = vec![None; detections.len()];
     let (fit, used) = loop {
         let used: Vec<usize> = (0..detections.len())
@@ -228,10 +230,10 @@ pub fn calibrate(
             .collect();
         let views: Vec<&Detection> = used.iter().map(|&i| &detections[i]).collect();
         let fit = run_opencv(&views, board, first.size, options)?;
-        let errors: Vec<(f64, f64)> = views
+        let errors: Vec<(f64, f64)> = used
             .iter()
             .zip(&fit.poses)
-            .map(|(d, pose)| view_errors(&fit.camera, pose, &object, &d.corners))
+            .map(|(&i, pose)| view_errors(&fit.camera, pose, &objects[i], &detections[i].corners))
             .collect();
         let mut sorted: Vec<f64> = errors.iter().map(|e| e.0).collect();
         sorted.sort_by(f64::total_cmp);
@@ -266,7 +268,12 @@ pub fn calibrate(
     let mut count = 0usize;
     let mut used_corners = Vec::new();
     for (k, &i) in used.iter().enumerate() {
-        let (rms, worst) = view_errors(&fit.camera, &fit.poses[k], &object, &detections[i].corners);
+        let (rms, worst) = view_errors(
+            &fit.camera,
+            &fit.poses[k],
+            &objects[i],
+            &detections[i].corners,
+        );
         sum_sq += rms * rms * detections[i].corners.len() as f64;
         count += detections[i].corners.len();
         used_corners.extend_from_slice(&detections[i].corners);
@@ -276,8 +283,11 @@ pub fn calibrate(
         views[i].cam_from_board = Some(fit.poses[k]);
     }
     let rms_px = (sum_sq / count as f64).sqrt();
-    let used_detections: Vec<&Detection> = used.iter().map(|&i| &detections[i]).collect();
-    let covariance = intrinsics_covariance(&fit.camera, &fit.poses, &used_detections, &object)
+    let used_views: Vec<View> = used
+        .iter()
+        .map(|&i| (objects[i].as_slice(), detections[i].corners.as_slice()))
+        .collect();
+    let covariance = intrinsics_covariance(&fit.camera, &fit.poses, &used_views)
         .ok_or_else(|| {
             CameraError::Unusable(
                 "the information matrix is singular: the views do not determine the intrinsics (tilt the board, fill the image)".to_string(),
@@ -295,20 +305,22 @@ pub fn calibrate(
     })
 }
 
+/// One view's corners: board-frame positions (m) and where they were found (px).
+type View<'a> = (&'a [Point3<f64>], &'a [Vector2<f64>]);
+
 /// The intrinsics block of `σ² (JᵀJ)⁻¹` (see the module documentation).
 fn intrinsics_covariance(
     camera: &Camera,
     poses: &[Isometry3<f64>],
-    detections: &[&Detection],
-    object: &[Point3<f64>],
+    views: &[View],
 ) -> Option<DMatrix<f64>> {
     let n = camera.params().len();
     let unknowns = n + 6 * poses.len();
     let mut jtj = DMatrix::<f64>::zeros(unknowns, unknowns);
     let mut sum_sq = 0.0;
     let mut residuals = 0usize;
-    for (v, (pose, detection)) in poses.iter().zip(detections).enumerate() {
-        for (x, observed) in object.iter().zip(&detection.corners) {
+    for (v, (pose, (object, corners))) in poses.iter().zip(views).enumerate() {
+        for (x, observed) in object.iter().zip(corners.iter()) {
             let p = pose * x;
             let (pixel, j_point, j_params) = camera.project_with_jacobians(&p)?;
             let r = pixel - observed;

@@ -22,7 +22,10 @@ pub const WINDOW_FRACTION: f64 = 0.35;
 const MIN_WINDOW_HALF_PX: i32 = 2;
 const MAX_WINDOW_HALF_PX: i32 = 15;
 
-/// A checkerboard: inner corners per row (`cols`) and per column (`rows`), square size (m).
+/// A board: inner corners per row (`cols`) and per column (`rows`), square size (m), and for a
+/// ChArUco board its markers. A ChArUco board of `squares_x × squares_y` squares has
+/// `(squares_x − 1) × (squares_y − 1)` inner corners, the chessboard corners OpenCV numbers row
+/// by row as it numbers a chessboard's, so both kinds share [`BoardSpec::object_points`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BoardSpec {
     /// Inner corners along a row (the number of columns of the corner grid).
@@ -31,9 +34,38 @@ pub struct BoardSpec {
     pub rows: u32,
     /// Side of one square, m.
     pub square: f64,
+    /// The markers of a ChArUco board, `None` for a chessboard.
+    pub charuco: Option<Charuco>,
+}
+
+/// The markers of a ChArUco board (OpenCV 4.6's `CharucoBoard` layout: the top-left square
+/// black, a marker in every white square, markers numbered row by row from 0).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Charuco {
+    /// Side of one marker, m.
+    pub marker: f64,
+    /// OpenCV's predefined dictionary (`cv::aruco::PREDEFINED_DICTIONARY_NAME`, 0 = `DICT_4X4_50`).
+    pub dictionary: i32,
 }
 
 impl BoardSpec {
+    /// A chessboard of `cols × rows` inner corners and `square` (m).
+    pub fn chessboard(cols: u32, rows: u32, square: f64) -> BoardSpec {
+        BoardSpec {
+            cols,
+            rows,
+            square,
+            charuco: None,
+        }
+    }
+
+    /// Whether the board looks the same after half a turn about its normal, so that a detector
+    /// may list its corners in either order: a chessboard whose square counts have one parity
+    /// (`cols`, `rows` both odd or both even). A ChArUco board's markers tell its corners apart.
+    pub fn half_turn_symmetric(&self) -> bool {
+        self.charuco.is_none() && self.cols % 2 == self.rows % 2
+    }
+
     /// Corner positions in the board frame, in OpenCV's detection order (row by row): corner
     /// (i, j) at `((i − (cols−1)/2)·square, (j − (rows−1)/2)·square, 0)` (`docs/dataset.md`).
     pub fn object_points(&self) -> Vec<Point3<f64>> {
@@ -69,21 +101,37 @@ pub struct Detection {
     pub size: (u32, u32),
     /// Pixel coordinates (origin at the centre of the top-left pixel), detection order.
     pub corners: Vec<Vector2<f64>>,
+    /// Which corner of the board each of `corners` is: its index in
+    /// [`BoardSpec::object_points`] (`0..n` in order for a chessboard, the corners seen of a
+    /// ChArUco board otherwise).
+    pub ids: Vec<usize>,
     /// Smallest distance between neighbouring corners, px.
     pub spacing_px: f64,
     /// Half-size of the sub-pixel window used, px (0 for the SB detector).
     pub window_half_px: i32,
-    /// Which detector found them: `findChessboardCorners+cornerSubPix` or
-    /// `findChessboardCornersSB`.
+    /// Which detector found them: `findChessboardCorners+cornerSubPix`,
+    /// `findChessboardCornersSB` or `aruco::interpolateCornersCharuco+cornerSubPix`.
     pub detector: &'static str,
+}
+
+impl Detection {
+    /// The board-frame positions of the corners found, in the order of `corners`.
+    pub fn object_points(&self, board: &BoardSpec) -> Vec<Point3<f64>> {
+        let all = board.object_points();
+        self.ids
+            .iter()
+            .filter_map(|&id| all.get(id).copied())
+            .collect()
+    }
 }
 
 /// What became of one photo.
 #[derive(Clone, Debug, PartialEq)]
 pub enum DetectionOutcome {
-    /// Every corner of the board was found.
+    /// Every corner of a chessboard was found, or enough corners of a ChArUco board
+    /// ([`crate::charuco::MIN_CORNERS`]).
     Found(Detection),
-    /// The photo was read but neither detector found the whole board.
+    /// The photo was read but the board was not found.
     NotFound {
         /// The photo.
         image: PathBuf,
@@ -139,18 +187,23 @@ pub fn read_grey(path: &Path) -> Result<Mat, String> {
     Ok(image)
 }
 
-fn smallest_spacing(corners: &[Vector2<f64>], board: &BoardSpec) -> f64 {
-    let (cols, rows) = (board.cols as usize, board.rows as usize);
+/// Smallest distance between corners found that are neighbours on the board's grid, px
+/// (`f64::MAX` when no two are).
+pub(crate) fn smallest_spacing(corners: &[Vector2<f64>], ids: &[usize], board: &BoardSpec) -> f64 {
+    let cols = board.cols as usize;
+    let mut at = vec![None; board.corner_count()];
+    for (corner, &id) in corners.iter().zip(ids) {
+        if let Some(slot) = at.get_mut(id) {
+            *slot = Some(*corner);
+        }
+    }
     let mut smallest = f64::MAX;
-    for j in 0..rows {
-        for i in 0..cols {
-            let here = corners[j * cols + i];
-            if i + 1 < cols {
-                smallest = smallest.min((corners[j * cols + i + 1] - here).norm());
-            }
-            if j + 1 < rows {
-                smallest = smallest.min((corners[(j + 1) * cols + i] - here).norm());
-            }
+    for (id, here) in at.iter().enumerate() {
+        let Some(here) = here else { continue };
+        let right = (id % cols + 1 < cols).then(|| at[id + 1]).flatten();
+        let below = at.get(id + cols).copied().flatten();
+        for neighbour in [right, below].into_iter().flatten() {
+            smallest = smallest.min((neighbour - here).norm());
         }
     }
     smallest
@@ -290,6 +343,9 @@ fn detect_in_grey(
     board: &BoardSpec,
     exhaustive: bool,
 ) -> Result<DetectionOutcome, String> {
+    if let Some(charuco) = &board.charuco {
+        return crate::charuco::detect(path, grey, board, charuco);
+    }
     let size = (grey.cols() as u32, grey.rows() as u32);
     let pattern = Size::new(board.cols as i32, board.rows as i32);
     let classic_corners = match classic_at_half_size(grey, pattern)? {
@@ -301,8 +357,9 @@ fn detect_in_grey(
             .map(|p| Vector2::new(p.x as f64, p.y as f64))
             .collect()
     };
+    let all_ids: Vec<usize> = (0..board.corner_count()).collect();
     if let Some(mut found_corners) = classic_corners.filter(|c| c.len() == board.corner_count()) {
-        let spacing_px = smallest_spacing(&to_vectors(&found_corners), board);
+        let spacing_px = smallest_spacing(&to_vectors(&found_corners), &all_ids, board);
         let half = ((WINDOW_FRACTION * spacing_px).round() as i32)
             .clamp(MIN_WINDOW_HALF_PX, MAX_WINDOW_HALF_PX);
         let criteria = TermCriteria::new(
@@ -323,6 +380,7 @@ fn detect_in_grey(
             image: path.to_path_buf(),
             size,
             corners: to_vectors(&found_corners),
+            ids: all_ids,
             spacing_px,
             window_half_px: half,
             detector: "findChessboardCorners+cornerSubPix",
@@ -347,8 +405,9 @@ fn detect_in_grey(
         return Ok(DetectionOutcome::Found(Detection {
             image: path.to_path_buf(),
             size,
-            spacing_px: smallest_spacing(&corners, board),
+            spacing_px: smallest_spacing(&corners, &all_ids, board),
             corners,
+            ids: all_ids,
             window_half_px: 0,
             detector: "findChessboardCornersSB",
         }));
@@ -376,8 +435,12 @@ pub fn detect_all(
 }
 
 /// Board sizes near `board` (swapped, one corner more or less each way) that are found in the
-/// photo: a hint for a board size that matches nowhere.
+/// photo: a hint for a chessboard size that matches nowhere (none for a ChArUco board, whose
+/// corners are found in part).
 pub fn suggest_board_sizes(path: &Path, board: &BoardSpec) -> Vec<(u32, u32)> {
+    if board.charuco.is_some() {
+        return Vec::new();
+    }
     let Ok(grey) = read_grey(path) else {
         return Vec::new();
     };

@@ -1,10 +1,13 @@
-//! Camera intrinsics from a folder of checkerboard photos.
+//! Camera intrinsics from a folder of board photos (chessboards or ChArUco boards).
 //!
-//! The only crate that sees OpenCV types: it wraps OpenCV's chessboard detectors, `cornerSubPix`
-//! and `calibrateCameraExtended`, and hands back nalgebra types and a [`legcal_lens::Camera`].
+//! The only crate that sees OpenCV types: it wraps OpenCV's chessboard detectors, its aruco
+//! module (ChArUco boards), `cornerSubPix` and `calibrateCameraExtended`, and hands back
+//! nalgebra types and a [`legcal_lens::Camera`].
 //!
 //! - [`detect`]: board corners in each photo (in parallel), with a sub-pixel window sized to the
 //!   corner spacing of that photo.
+//! - [`charuco`]: a ChArUco board's corners, those in view, from its markers; the board's image
+//!   as OpenCV draws it (for a renderer).
 //! - [`calibrate`](mod@calibrate): OpenCV's calibration, automatic rejection of bad views,
 //!   per-view residuals, and the full covariance of the intrinsics (from our own Jacobians at
 //!   OpenCV's solution).
@@ -14,6 +17,7 @@
 #![warn(missing_docs)]
 
 pub mod calibrate;
+pub mod charuco;
 pub mod detect;
 pub mod pose;
 pub mod run;
@@ -22,7 +26,8 @@ use std::path::{Path, PathBuf};
 
 pub use calibrate::{calibrate, Calibration, CalibrationOptions, ViewResult};
 pub use detect::{
-    detect_all, detect_in_region, detect_one, BoardSpec, Detection, DetectionOutcome, Region,
+    detect_all, detect_in_region, detect_one, BoardSpec, Charuco, Detection, DetectionOutcome,
+    Region,
 };
 pub use pose::{board_pose, BoardPose};
 pub use run::{run, CameraRun, UncertaintySummary};

@@ -12,6 +12,10 @@ use opencv::core::{Mat, MatTraitConst, Point2f, Point3f, Vector};
 use crate::detect::{BoardSpec, Detection};
 use crate::{opencv_error, CameraError};
 
+/// Fewest corners a pose is solved from (four fix a plane's homography; two more leave the
+/// covariance's `2N − 6` degrees of freedom).
+pub const MIN_POSE_CORNERS: usize = 6;
+
 /// A board pose and how well it reprojects.
 #[derive(Clone, Debug)]
 pub struct BoardPose {
@@ -77,10 +81,10 @@ pub fn board_pose(
     board: &BoardSpec,
     camera: &Camera,
 ) -> Result<BoardPose, CameraError> {
-    let object = board.object_points();
-    if object.len() != detection.corners.len() {
+    let object = detection.object_points(board);
+    if object.len() != detection.corners.len() || object.len() < MIN_POSE_CORNERS {
         return Err(CameraError::Unusable(format!(
-            "{}: {} corners detected, the board has {}",
+            "{}: {} corners detected ({} of them on the board), a pose needs at least {MIN_POSE_CORNERS}",
             detection.image.display(),
             detection.corners.len(),
             object.len()

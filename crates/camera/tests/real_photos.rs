@@ -35,11 +35,7 @@ fn opencv_doc_left_photos_calibrate_like_opencv() {
         }
     }
     assert_eq!(copied, 13);
-    let board = BoardSpec {
-        cols: 9,
-        rows: 6,
-        square: 0.025,
-    };
+    let board = BoardSpec::chessboard(9, 6, 0.025);
     let result = run(dir.path(), &board, &CalibrationOptions::default(), &|| {}).unwrap();
     let calibration = &result.calibration;
     // Every photo used, or its rejection explained.

@@ -68,7 +68,7 @@ fn board_of(args: &Args) -> Result<BoardSpec> {
         if !(square > 0.0) {
             bail!("--square {square} must be a positive size in metres");
         }
-        return Ok(BoardSpec { cols, rows, square });
+        return Ok(BoardSpec::chessboard(cols, rows, square));
     }
     let Some(config) = &args.config else {
         bail!("no board given: pass --config DATASET/i4.toml (with [calibration_board]) or --board COLSxROWS --square METRES");

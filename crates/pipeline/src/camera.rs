@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use legcal_camera::{BoardSpec, CalibrationOptions, CameraRun};
+use legcal_camera::{BoardSpec, CalibrationOptions, CameraRun, Charuco};
 use legcal_dataset::camera_file::{BoardRecord, ProjectionUncertainty, SkippedRecord, ViewRecord};
 use legcal_dataset::camera_formats::{self, CameraFormat};
 use legcal_dataset::config::BoardConfig;
@@ -79,10 +79,15 @@ impl CameraStage {
 
 /// The detector's board for an i4.toml board (`[calibration_board]`, `[plate_board]`).
 pub fn board_spec(board: &BoardConfig) -> BoardSpec {
+    let [cols, rows] = board.inner_corner_grid();
     BoardSpec {
-        cols: board.inner_corners[0],
-        rows: board.inner_corners[1],
+        cols,
+        rows,
         square: board.square,
+        charuco: board.charuco().map(|c| Charuco {
+            marker: c.marker,
+            dictionary: c.dictionary.opencv_id(),
+        }),
     }
 }
 

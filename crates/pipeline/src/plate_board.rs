@@ -9,10 +9,11 @@
 //! looks again, with the exhaustive detector too, in a box about the predicted corners, where
 //! the first pass found nothing.
 //!
-//! A board that looks the same after a half turn (its square counts of equal parity) may be
-//! found with its corners in either order; each detection takes the order nearer to the
+//! A chessboard that looks the same after a half turn (its square counts of equal parity) may
+//! be found with its corners in either order; each detection takes the order nearer to the
 //! predicted corners (a half turn of the board frame about its normal is the reversed corner
-//! list), so every photo names the same corner as the origin.
+//! list), so every photo names the same corner as the origin. A ChArUco board's markers name
+//! its corners: it is found in part where a leg hides the rest, and never turned.
 //!
 //! When the first pass finds the board nowhere (a board mounted far from `C_a`, or a model
 //! far off), every photo is searched whole, as the detector alone would.
@@ -111,7 +112,7 @@ fn learn_placement(
             continue;
         };
         if let Some(r) = reference {
-            if r.angle_to(&p.rotation) > std::f64::consts::FRAC_PI_2 {
+            if board.charuco.is_none() && r.angle_to(&p.rotation) > std::f64::consts::FRAC_PI_2 {
                 match placement(&reversed(detection), board, camera, cam_from_part_a) {
                     Some(turned) => p = turned,
                     None => continue,
@@ -153,8 +154,15 @@ fn rms_between(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
     (sum / a.len().max(1) as f64).sqrt()
 }
 
-/// The detection in the corner order nearer to `predicted`.
-fn in_predicted_order(detection: Detection, predicted: &[Vector2<f64>]) -> Detection {
+/// The detection in the corner order nearer to `predicted` (a ChArUco detection as it is).
+fn in_predicted_order(
+    detection: Detection,
+    predicted: &[Vector2<f64>],
+    board: &BoardSpec,
+) -> Detection {
+    if board.charuco.is_some() {
+        return detection;
+    }
     let other = reversed(&detection);
     if rms_between(&other.corners, predicted) < rms_between(&detection.corners, predicted) {
         other
@@ -237,7 +245,7 @@ pub(crate) fn detections(
                     true,
                 ))
             })?;
-            Some(in_predicted_order(detection, &predicted))
+            Some(in_predicted_order(detection, &predicted, board))
         })
         .collect()
 }
@@ -285,11 +293,7 @@ mod tests {
     #[test]
     fn a_board_that_looks_the_same_after_a_half_turn_gets_one_corner_order_in_every_photo() {
         let camera = Camera::new(1024, 768, 780.0, 780.0, 511.5, 383.5, &[0.0; 5]).unwrap();
-        let board = BoardSpec {
-            cols: 7,
-            rows: 5,
-            square: 0.02,
-        };
+        let board = BoardSpec::chessboard(7, 5, 0.02);
         let part_a_from_board = Isometry3::translation(0.0, 0.03, -0.013);
         let cam_from_base =
             Isometry3::new(Vector3::new(0.0, 0.0, 1.5), Vector3::new(0.3, 0.0, 0.0));
@@ -308,6 +312,7 @@ mod tests {
                     image: PathBuf::from(format!("legs/{k:04}.png")),
                     size: (1024, 768),
                     corners,
+                    ids: (0..35).collect(),
                     spacing_px: 10.0,
                     window_half_px: 3,
                     detector: "test",
@@ -324,7 +329,7 @@ mod tests {
             .map(|(d, cam_from_part_a, truth)| {
                 let predicted =
                     predicted_corners(&board, &camera, &(cam_from_part_a * learned)).unwrap();
-                let ordered = in_predicted_order(d.clone(), &predicted);
+                let ordered = in_predicted_order(d.clone(), &predicted, &board);
                 rms_between(&ordered.corners, truth) < 1e-6
             })
             .collect();

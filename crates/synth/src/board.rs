@@ -8,7 +8,10 @@
 //!
 //! The printed board has `(cols + 1) × (rows + 1)` squares around the inner corners of
 //! `docs/dataset.md`'s board frame, the square at the origin corner's lower-left dark, and a white
-//! margin of one square; everything else is a uniform background.
+//! margin of one square; everything else is a uniform background. A board with a [`Print`] (a
+//! ChArUco board's image, drawn by OpenCV) shows the print over its squares instead.
+
+use std::sync::Arc;
 
 use legcal_lens::Camera;
 use nalgebra::{Isometry3, Vector2, Vector3};
@@ -63,7 +66,7 @@ impl RayMap {
 }
 
 /// A checkerboard to render.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct Board {
     /// Inner corners along the board's x axis.
     pub cols: u32,
@@ -71,25 +74,76 @@ pub struct Board {
     pub rows: u32,
     /// Side of one square (m).
     pub square: f64,
+    /// What is printed over the squares instead of plain squares (a ChArUco board), if any.
+    pub print: Option<Arc<Print>>,
+}
+
+impl Board {
+    /// A plain checkerboard of `cols × rows` inner corners and `square` (m).
+    pub fn chessboard(cols: u32, rows: u32, square: f64) -> Board {
+        Board {
+            cols,
+            rows,
+            square,
+            print: None,
+        }
+    }
+
+    /// What is printed at board-frame point `(x, y)` (m): `Some((dark, region))` on the
+    /// `(cols + 1) × (rows + 1)` squares, `region` naming the square or print texel there;
+    /// `None` outside them.
+    pub fn printed_at(&self, x: f64, y: f64) -> Option<(bool, u64)> {
+        // Square indices counted from the first inner corner, which sits at (−(cols−1)/2, …)·square.
+        let a = x / self.square + (self.cols as f64 - 1.0) / 2.0;
+        let b = y / self.square + (self.rows as f64 - 1.0) / 2.0;
+        // The printed squares span a ∈ [−1, cols], b ∈ [−1, rows].
+        if !(a >= -1.0 && b >= -1.0 && a <= self.cols as f64 && b <= self.rows as f64) {
+            return None;
+        }
+        if let Some(print) = &self.print {
+            let u = (a + 1.0) / (self.cols as f64 + 1.0) * print.width as f64;
+            let v = (b + 1.0) / (self.rows as f64 + 1.0) * print.height as f64;
+            let (i, k) = (
+                (u.floor() as u32).min(print.width - 1),
+                (v.floor() as u32).min(print.height - 1),
+            );
+            let index = k as usize * print.width as usize + i as usize;
+            return Some((print.dark[index], index as u64));
+        }
+        let (ia, ib) = (a.floor() as i64, b.floor() as i64);
+        Some((
+            (ia + ib).rem_euclid(2) == 0,
+            ((ia + 2) as u64) * 1024 + (ib + 2) as u64,
+        ))
+    }
+}
+
+/// A pattern printed over a board's squares, one shade per texel: `width × height` texels
+/// covering the `(cols + 1) × (rows + 1)` squares exactly, row by row from the squares' corner
+/// at the board frame's most negative x and y (an image of the board as OpenCV draws it: x to
+/// the right, y down). It reads the right way round from the side the board's z axis points
+/// away from (OpenCV's board frame).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Print {
+    /// Texels along the board's x axis.
+    pub width: u32,
+    /// Texels along its y axis.
+    pub height: u32,
+    /// Whether each texel is dark, row-major; `width · height` of them.
+    pub dark: Vec<bool>,
 }
 
 /// The grey level of the board plane at board-frame point `(x, y)`.
 fn board_shade(board: &Board, x: f64, y: f64) -> f64 {
-    // Square indices counted from the first inner corner, which sits at (−(cols−1)/2, …)·square.
     let a = x / board.square + (board.cols as f64 - 1.0) / 2.0;
     let b = y / board.square + (board.rows as f64 - 1.0) / 2.0;
-    // The printed squares span a ∈ [−1, cols], b ∈ [−1, rows]; one more square of white margin.
+    // One square of white margin about the printed squares.
     if a < -2.0 || b < -2.0 || a > board.cols as f64 + 1.0 || b > board.rows as f64 + 1.0 {
         return BACKGROUND;
     }
-    if a < -1.0 || b < -1.0 || a > board.cols as f64 || b > board.rows as f64 {
-        return LIGHT;
-    }
-    let parity = (a.floor() as i64 + b.floor() as i64).rem_euclid(2);
-    if parity == 0 {
-        DARK
-    } else {
-        LIGHT
+    match board.printed_at(x, y) {
+        Some((true, _)) => DARK,
+        _ => LIGHT,
     }
 }
 
@@ -196,11 +250,7 @@ mod tests {
     fn a_fronto_parallel_board_is_centred_where_the_model_says() {
         let camera = Camera::new(320, 240, 300.0, 300.0, 159.5, 119.5, &[0.0; 5]).unwrap();
         let rays = RayMap::new(&camera, 2);
-        let board = Board {
-            cols: 4,
-            rows: 3,
-            square: 0.05,
-        };
+        let board = Board::chessboard(4, 3, 0.05);
         let pose = Isometry3::translation(0.0, 0.0, 1.0);
         let image = render(
             &rays,
@@ -292,6 +342,111 @@ pub fn board_poses(
                     })
             });
             if inside {
+                poses.push(pose);
+                placed = true;
+                break;
+            }
+        }
+        if !placed {
+            return Err(BoardPoseError {
+                found: poses.len(),
+                wanted: count,
+            });
+        }
+    }
+    Ok(poses)
+}
+
+/// `count` board poses that each leave part of the board out of view (a ChArUco board's
+/// photos): the board's centre aims at a point near the image border (around the border in
+/// turn: left, top, right, bottom, corners), at distances in `distance_m`, tilted up to
+/// `max_tilt_deg` about its x and y axes and turned up to ±20° in its plane; a pose is kept when
+/// the fraction of the board's inner corners that project inside the image (4 px from the
+/// border) is within `visible`.
+pub fn partial_board_poses(
+    camera: &Camera,
+    board: &Board,
+    count: usize,
+    distance_m: (f64, f64),
+    max_tilt_deg: f64,
+    visible: (f64, f64),
+    seed: u64,
+) -> Result<Vec<Isometry3<f64>>, BoardPoseError> {
+    use nalgebra::{Point3, Translation3, UnitQuaternion};
+    use rand::Rng;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (w, h) = (camera.width as f64, camera.height as f64);
+    // Aim points on the border, in turn: the four edges' midpoints, then the four corners.
+    let aims = [
+        (0.0, 0.5),
+        (0.5, 0.0),
+        (1.0, 0.5),
+        (0.5, 1.0),
+        (0.0, 0.0),
+        (1.0, 0.0),
+        (1.0, 1.0),
+        (0.0, 1.0),
+    ];
+    let (c0, r0) = (
+        (board.cols as f64 - 1.0) / 2.0,
+        (board.rows as f64 - 1.0) / 2.0,
+    );
+    let corners: Vec<Point3<f64>> = (0..board.rows)
+        .flat_map(|j| {
+            (0..board.cols).map(move |i| {
+                Point3::new(
+                    (i as f64 - c0) * board.square,
+                    (j as f64 - r0) * board.square,
+                    0.0,
+                )
+            })
+        })
+        .collect();
+    let mut poses = Vec::with_capacity(count);
+    for k in 0..count {
+        let (ax, ay) = aims[k % aims.len()];
+        let mut placed = false;
+        for _ in 0..2000 {
+            // Along the border a little either way, and a little inside or outside it.
+            let along = rng.gen_range(-0.3..0.3);
+            let inward = rng.gen_range(-0.05..0.1);
+            let (mut fx, mut fy) = (ax, ay);
+            if ay == 0.5 {
+                fy += along;
+                fx += if ax == 0.0 { inward } else { -inward };
+            } else if ax == 0.5 {
+                fx += along;
+                fy += if ay == 0.0 { inward } else { -inward };
+            } else {
+                fx += if ax == 0.0 { inward } else { -inward };
+                fy += if ay == 0.0 { inward } else { -inward };
+            }
+            let target = Vector2::new(fx * (w - 1.0), fy * (h - 1.0));
+            let Some(ray) = camera.unproject(target) else {
+                continue;
+            };
+            let distance = rng.gen_range(distance_m.0..=distance_m.1);
+            let tilt = max_tilt_deg.to_radians();
+            // The printed side faces the camera (its z axis points away): a print is not seen
+            // mirrored.
+            let rotation = UnitQuaternion::from_euler_angles(
+                rng.gen_range(-tilt..=tilt),
+                rng.gen_range(-tilt..=tilt),
+                rng.gen_range(-20f64..=20.0).to_radians(),
+            );
+            let pose = Isometry3::from_parts(Translation3::from(ray * distance), rotation);
+            let inside = corners
+                .iter()
+                .filter(|x| {
+                    camera
+                        .project(&(pose * *x))
+                        .is_some_and(|p| p.x > 4.0 && p.y > 4.0 && p.x < w - 5.0 && p.y < h - 5.0)
+                })
+                .count();
+            let fraction = inside as f64 / corners.len() as f64;
+            // Corners behind the camera or beyond the lens model must not count as hidden.
+            let in_front = corners.iter().all(|x| (pose * x).z > 0.05);
+            if in_front && fraction >= visible.0 && fraction <= visible.1 {
                 poses.push(pose);
                 placed = true;
                 break;

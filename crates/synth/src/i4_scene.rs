@@ -56,14 +56,7 @@ impl SceneStyle {
             floor_z: -1.45,
             clutter: 6,
             occluders: 0,
-            plate_board: Some((
-                Board {
-                    cols: 7,
-                    rows: 5,
-                    square: 0.02,
-                },
-                plate_board_pose(),
-            )),
+            plate_board: Some((Board::chessboard(7, 5, 0.02), plate_board_pose())),
             to_light_in_base: Vector3::new(0.05, -0.05, 1.0).normalize(),
             ambient: 0.25,
             exposure: 235.0,
@@ -278,7 +271,7 @@ fn push_rails_and_plate(objects: &mut Vec<Object>, m: &Mechanism, style: &SceneS
                 half: Some(printed_half_extent(board)),
             },
             surface: Surface::Checker {
-                board: *board,
+                board: board.clone(),
                 dark: 0.08,
                 light: 0.9,
             },

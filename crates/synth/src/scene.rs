@@ -353,21 +353,13 @@ fn intersect(
 fn surface_at(surface: &Surface, local: Vector3<f64>) -> (f64, u64) {
     match surface {
         Surface::Matte(albedo) => (*albedo, 0),
-        Surface::Checker { board, dark, light } => {
-            let a = local.x / board.square + (board.cols as f64 - 1.0) / 2.0;
-            let b = local.y / board.square + (board.rows as f64 - 1.0) / 2.0;
-            if a < -1.0 || b < -1.0 || a > board.cols as f64 || b > board.rows as f64 {
-                return (*light, 1);
-            }
-            let (ia, ib) = (a.floor() as i64, b.floor() as i64);
-            let albedo = if (ia + ib).rem_euclid(2) == 0 {
-                *dark
-            } else {
-                *light
-            };
-            // Every square its own region, so that a corner between four squares is sampled.
-            (albedo, 2 + ((ia + 2) as u64) * 1024 + (ib + 2) as u64)
-        }
+        Surface::Checker { board, dark, light } => match board.printed_at(local.x, local.y) {
+            // Every square (or print texel) its own region, so that a corner between four
+            // squares is sampled.
+            Some((true, region)) => (*dark, 2 + region),
+            Some((false, region)) => (*light, 2 + region),
+            None => (*light, 1),
+        },
         Surface::Texture {
             mean,
             contrast,

@@ -82,11 +82,7 @@ impl Preset {
                 read_noise: 1.0,
             },
             style: SceneStyle::paper_like(),
-            board: Board {
-                cols: 9,
-                rows: 6,
-                square: 0.025,
-            },
+            board: Board::chessboard(9, 6, 0.025),
             board_photos: 26,
             board_distance: (0.3, 0.65),
             board_tilt_deg: 35.0,
@@ -417,14 +413,11 @@ fn i4_toml(preset: &Preset, prior_placement: CameraPrior, tool: &ToolStamp) -> S
     let config = I4Config {
         prior: scenario.prior,
         legs: LegsConfig::from_geometry(&scenario.legs),
-        calibration_board: Some(BoardConfig {
-            inner_corners: [preset.board.cols, preset.board.rows],
-            square: preset.board.square,
-        }),
-        plate_board: plate_board.map(|(b, _)| BoardConfig {
-            inner_corners: [b.cols, b.rows],
-            square: b.square,
-        }),
+        calibration_board: Some(BoardConfig::chessboard(
+            [preset.board.cols, preset.board.rows],
+            preset.board.square,
+        )),
+        plate_board: plate_board.map(|(b, _)| BoardConfig::chessboard([b.cols, b.rows], b.square)),
         camera_prior: Some(prior_placement),
     };
     format!(
@@ -599,7 +592,7 @@ pub fn board_scene(
                     half: Some(printed_half_extent(board)),
                 },
                 surface: Surface::Checker {
-                    board: *board,
+                    board: board.clone(),
                     dark: 0.1,
                     light: 0.92,
                 },
