@@ -1,6 +1,13 @@
 //! Intrinsics from detected boards: OpenCV's `calibrateCameraExtended`, view rejection, and the
 //! full covariance of the intrinsics.
 //!
+//! Each calibration is OpenCV's run twice: from OpenCV's own start (distortion zero), and in
+//! two stages (k3, and k4–k6 of the rational model, held at zero, then all free from that
+//! result). Both minimise the same reprojection error and the lower is kept. Views that all lie
+//! near the image border (a ChArUco board half out of view) can lead the direct run into a
+//! minimum where k2 and k3 run away (k3 ≈ 2000, 4 px RMS, on one such rendered set of 20),
+//! which the staged run avoids; where the direct run is fine both end at the same minimum.
+//!
 //! Rejection: after each calibration the per-view RMS reprojection errors are computed (with our
 //! own camera model at OpenCV's solution); the worst view is dropped when its RMS exceeds
 //! `outlier_factor` × the median view RMS and `outlier_floor_px`, and the calibration runs
@@ -111,39 +118,50 @@ fn run_opencv(
                 .collect(),
         );
     }
-    let mut camera_matrix = Mat::default();
-    let mut dist = Mat::default();
-    let mut rvecs: Vector<Mat> = Vector::new();
-    let mut tvecs: Vector<Mat> = Vector::new();
-    let mut std_intrinsics = Mat::default();
-    let mut std_extrinsics = Mat::default();
-    let mut per_view = Mat::default();
-    let flags = if options.rational {
+    let model = if options.rational {
         opencv::calib3d::CALIB_RATIONAL_MODEL
     } else {
         0
     };
-    let criteria = TermCriteria::new(
-        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-        100,
-        f64::EPSILON,
-    )
-    .map_err(opencv_error("TermCriteria"))?;
-    opencv::calib3d::calibrate_camera_extended(
+    let image_size = Size::new(size.0 as i32, size.1 as i32);
+    // Straight from OpenCV's start (distortion zero), and in two stages: the highest radial
+    // terms held at zero first, then everything free from there. Both minimise the same
+    // reprojection error; the lower one is kept (see the module documentation).
+    let direct = opencv_calibration(&object_points, &image_points, image_size, None, model)?;
+    let held = opencv::calib3d::CALIB_FIX_K3
+        | if options.rational {
+            opencv::calib3d::CALIB_FIX_K4
+                | opencv::calib3d::CALIB_FIX_K5
+                | opencv::calib3d::CALIB_FIX_K6
+        } else {
+            0
+        };
+    let first = opencv_calibration(
         &object_points,
         &image_points,
-        Size::new(size.0 as i32, size.1 as i32),
-        &mut camera_matrix,
-        &mut dist,
-        &mut rvecs,
-        &mut tvecs,
-        &mut std_intrinsics,
-        &mut std_extrinsics,
-        &mut per_view,
-        flags,
-        criteria,
-    )
-    .map_err(opencv_error("calibrateCameraExtended"))?;
+        image_size,
+        None,
+        model | held,
+    )?;
+    let staged = opencv_calibration(
+        &object_points,
+        &image_points,
+        image_size,
+        Some((&first.camera_matrix, &first.dist)),
+        model | opencv::calib3d::CALIB_USE_INTRINSIC_GUESS,
+    )?;
+    let OpenCvCalibration {
+        camera_matrix,
+        dist,
+        rvecs,
+        tvecs,
+        std_intrinsics,
+        ..
+    } = if staged.rms < direct.rms {
+        staged
+    } else {
+        direct
+    };
     let at = |m: &Mat, i: i32| -> Result<f64, CameraError> {
         m.at::<f64>(i)
             .copied()
@@ -182,6 +200,69 @@ fn run_opencv(
         .map(|i| at(&std_intrinsics, i))
         .collect::<Result<_, _>>()?;
     Ok(OpenCvFit { camera, poses, std })
+}
+
+/// What one `calibrateCameraExtended` call gives.
+struct OpenCvCalibration {
+    rms: f64,
+    camera_matrix: Mat,
+    dist: Mat,
+    rvecs: Vector<Mat>,
+    tvecs: Vector<Mat>,
+    std_intrinsics: Mat,
+}
+
+/// `calibrateCameraExtended` with `flags`, from `guess` (camera matrix, distortion) when given.
+fn opencv_calibration(
+    object_points: &Vector<Vector<Point3f>>,
+    image_points: &Vector<Vector<Point2f>>,
+    image_size: Size,
+    guess: Option<(&Mat, &Mat)>,
+    flags: i32,
+) -> Result<OpenCvCalibration, CameraError> {
+    let (mut camera_matrix, mut dist) = match guess {
+        Some((k, d)) => (
+            k.try_clone()
+                .map_err(opencv_error("copying the camera matrix"))?,
+            d.try_clone()
+                .map_err(opencv_error("copying the distortion"))?,
+        ),
+        None => (Mat::default(), Mat::default()),
+    };
+    let mut rvecs: Vector<Mat> = Vector::new();
+    let mut tvecs: Vector<Mat> = Vector::new();
+    let mut std_intrinsics = Mat::default();
+    let mut std_extrinsics = Mat::default();
+    let mut per_view = Mat::default();
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        100,
+        f64::EPSILON,
+    )
+    .map_err(opencv_error("TermCriteria"))?;
+    let rms = opencv::calib3d::calibrate_camera_extended(
+        object_points,
+        image_points,
+        image_size,
+        &mut camera_matrix,
+        &mut dist,
+        &mut rvecs,
+        &mut tvecs,
+        &mut std_intrinsics,
+        &mut std_extrinsics,
+        &mut per_view,
+        flags,
+        criteria,
+    )
+    .map_err(opencv_error("calibrateCameraExtended"))?;
+    Ok(OpenCvCalibration {
+        rms,
+        camera_matrix,
+        dist,
+        rvecs,
+        tvecs,
+        std_intrinsics,
+    })
 }
 
 /// Reprojection residuals of one view (px): `(rms, worst)`.

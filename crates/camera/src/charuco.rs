@@ -6,9 +6,10 @@
 //! markers beside it; a corner needs both of its neighbouring markers, `minMarkers = 2`), then
 //! `cornerSubPix` again with a criterion of 1e-4 px (OpenCV's own refinement stops at 0.1 px)
 //! and a window that stays inside the white margin between the corner and the markers: the
-//! half-size is `floor(f · s − 1.5)` px, clamped to 2–15, with `f = (square − marker) / (2 ·
+//! half-size is `floor(f · s − 0.5)` px, clamped to 2–15, with `f = (square − marker) / (2 ·
 //! square)` the margin as a fraction of a square and `s` the smallest spacing of the corners
-//! found (a window reaching a marker's edge would pull the corner towards it).
+//! found (a window reaching a marker's edge pulls the corner towards it; half a pixel to spare
+//! for the blur).
 //!
 //! The board's layout is 4.6's: the top-left square black, markers numbered row by row from 0
 //! in the white squares, corner `i` at `((i mod (squares_x − 1)) + 1, (i div (squares_x − 1)) +
@@ -143,7 +144,7 @@ pub(crate) fn detect(
     let points: Vec<Vector2<f64>> = found.iter().map(|(_, p)| *p).collect();
     let spacing_px = smallest_spacing(&points, &ids, board);
     let margin = (board.square - charuco.marker) / (2.0 * board.square);
-    let half = ((margin * spacing_px.min(1e4) - 1.5).floor() as i32)
+    let half = ((margin * spacing_px.min(1e4) - 0.5).floor() as i32)
         .clamp(MIN_WINDOW_HALF_PX, MAX_WINDOW_HALF_PX);
     // cornerSubPix needs its window inside the image: corners nearer the border are dropped.
     let reach = (half + 1) as f64;
