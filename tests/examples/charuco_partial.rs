@@ -1,7 +1,8 @@
 //! ChArUco boards half out of view against chessboards in full view: intrinsics errors.
 //!
-//! `cargo run --release -p legcal-tests --example charuco_partial -- [TRIALS] [PHOTOS] [KEEP]`
-//! (KEEP: a folder the photos are left in, `KEEP/<trial>-<set>/`)
+//! `cargo run --release -p legcal-tests --example charuco_partial -- [TRIALS] [PHOTOS] [KEEP] [FIRST]`
+//! (KEEP: a folder the photos are left in, `KEEP/<trial>-<set>/`, or `-`; FIRST: the first
+//! trial's number, 0 by default)
 //!
 //! Each trial renders two sets of PHOTOS (default 20) board photos seen by the I4 camera
 //! (1024×768, a 3.6 mm lens, k1 = −0.30) with the same renderer, blur and noise: a 9×6
@@ -21,7 +22,8 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let trials: u64 = args.next().and_then(|a| a.parse().ok()).unwrap_or(4);
     let photos: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(20);
-    let keep: Option<std::path::PathBuf> = args.next().map(Into::into);
+    let keep: Option<std::path::PathBuf> = args.next().filter(|k| k != "-").map(Into::into);
+    let first: u64 = args.next().and_then(|a| a.parse().ok()).unwrap_or(0);
     let camera = legcal_tests::lens_camera();
     let rays = RayMap::new(&camera, 3);
     let sensor = Sensor {
@@ -42,7 +44,7 @@ fn main() {
     println!(
         "trial  set       views  corners/view  rms px   focal px  pp px   proj px  aligned px"
     );
-    for trial in 0..trials {
+    for trial in first..first + trials {
         let mut row = Vec::new();
         for (name, spec) in [("chess", &chessboard), ("charuco", &charuco)] {
             let board = synth_board(spec);
