@@ -336,4 +336,57 @@ mod tests {
         // The first photo's order (the true one here) everywhere.
         assert!(orders.iter().all(|&o| o), "{orders:?}");
     }
+
+    /// A ChArUco board on part a seen in part in every photo (a different half each time, as a
+    /// leg would hide it): its place on part a is learnt from the partial detections, and no
+    /// detection is turned, whatever its rotation from the first.
+    #[test]
+    fn a_charuco_board_seen_in_part_is_placed_and_never_turned() {
+        let camera = Camera::new(1024, 768, 780.0, 780.0, 511.5, 383.5, &[0.0; 5]).unwrap();
+        let board = BoardSpec {
+            charuco: Some(legcal_camera::Charuco {
+                marker: 0.014,
+                dictionary: 0,
+            }),
+            ..BoardSpec::chessboard(7, 5, 0.02)
+        };
+        let part_a_from_board = Isometry3::translation(0.0, 0.03, -0.013);
+        let cam_from_base =
+            Isometry3::new(Vector3::new(0.0, 0.0, 1.5), Vector3::new(0.3, 0.0, 0.0));
+        let detections: Vec<(Detection, Isometry3<f64>, Vec<Vector2<f64>>)> = (0..8)
+            .map(|k| {
+                let c_a = Vector3::new(0.05 * k as f64 - 0.2, 0.02 * k as f64, 0.1);
+                let cam_from_part_a = cam_from_base * Translation3::from(c_a);
+                let truth =
+                    predicted_corners(&board, &camera, &(cam_from_part_a * part_a_from_board))
+                        .unwrap();
+                // Every other photo the left columns, else the right ones.
+                let ids: Vec<usize> = (0..35)
+                    .filter(|id| if k % 2 == 0 { id % 7 < 4 } else { id % 7 >= 3 })
+                    .collect();
+                let detection = Detection {
+                    image: PathBuf::from(format!("legs/{k:04}.png")),
+                    size: (1024, 768),
+                    corners: ids.iter().map(|&id| truth[id]).collect(),
+                    ids,
+                    spacing_px: 10.0,
+                    window_half_px: 3,
+                    detector: "test",
+                };
+                (detection, cam_from_part_a, truth)
+            })
+            .collect();
+        let seen: Vec<(&Detection, &Isometry3<f64>)> =
+            detections.iter().map(|(d, p, _)| (d, p)).collect();
+        let learned = learn_placement(&seen, &board, &camera).unwrap();
+        assert!(
+            (learned.translation.vector - part_a_from_board.translation.vector).norm() < 1e-6,
+            "{learned:?}"
+        );
+        for (d, cam_from_part_a, _) in &detections {
+            let predicted =
+                predicted_corners(&board, &camera, &(cam_from_part_a * learned)).unwrap();
+            assert_eq!(&in_predicted_order(d.clone(), &predicted, &board), d);
+        }
+    }
 }
