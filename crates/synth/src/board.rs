@@ -273,7 +273,7 @@ mod tests {
 
 /// Why board poses cannot be generated.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("found only {found} of {wanted} board poses that keep the whole board inside the image; use a smaller board or a wider lens")]
+#[error("found only {found} of {wanted} board poses that show the board as asked (all of it inside the image, or the fraction asked of a board partly out of view); use a smaller board or a wider lens")]
 pub struct BoardPoseError {
     /// Poses found.
     pub found: usize,
