@@ -70,7 +70,15 @@ pub fn run(
             DetectionOutcome::Found(d) => detections.push(d),
             DetectionOutcome::NotFound { image, .. } => skipped.push((
                 image,
-                format!("no {}×{} board found", board.cols, board.rows),
+                match board.charuco {
+                    None => format!("no {}×{} board found", board.cols, board.rows),
+                    Some(_) => format!(
+                        "no {}×{}-square ChArUco board found (at least {} corners on two rows and two columns)",
+                        board.cols + 1,
+                        board.rows + 1,
+                        crate::charuco::MIN_CORNERS
+                    ),
+                },
             )),
             DetectionOutcome::Unreadable { image, reason } => skipped.push((image, reason)),
         }
