@@ -79,10 +79,13 @@ pub struct SkippedRecord {
 /// The calibration board.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BoardRecord {
-    /// Inner corners `[columns, rows]`.
+    /// Inner corners `[columns, rows]` (a ChArUco board's: one less than its squares).
     pub inner_corners: [u32; 2],
     /// Side of one square, m.
     pub square: f64,
+    /// A ChArUco board's squares, marker and dictionary; absent for a chessboard.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub charuco: Option<crate::config::CharucoConfig>,
 }
 
 /// The content of `camera.json`.
@@ -271,5 +274,30 @@ mod tests {
         );
         let corners = file.projection_uncertainty.unwrap().corners_px;
         assert!(corners.is_nan(), "{corners}");
+    }
+
+    #[test]
+    fn a_charuco_board_record_keeps_its_markers_and_a_chessboards_has_none() {
+        use crate::config::{ArucoDictionary, CharucoConfig};
+        let chessboard = BoardRecord {
+            inner_corners: [9, 6],
+            square: 0.025,
+            charuco: None,
+        };
+        let text = serde_json::to_string(&chessboard).unwrap();
+        assert!(!text.contains("charuco"), "{text}");
+        let charuco = BoardRecord {
+            inner_corners: [11, 8],
+            square: 0.03,
+            charuco: Some(CharucoConfig {
+                squares: [12, 9],
+                marker: 0.021,
+                dictionary: ArucoDictionary::DICT_4X4_100,
+            }),
+        };
+        let text = serde_json::to_string(&charuco).unwrap();
+        assert!(text.contains("\"DICT_4X4_100\""), "{text}");
+        let back: BoardRecord = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, charuco);
     }
 }

@@ -188,8 +188,8 @@ impl ArucoDictionary {
     }
 }
 
-/// The ChArUco part of a checked board.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// The ChArUco part of a checked board (as `camera.json`'s `board.charuco` records it too).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CharucoConfig {
     /// Squares `[columns, rows]`.
     pub squares: [u32; 2],

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use legcal_camera::{BoardSpec, CalibrationOptions, CameraRun, Charuco};
 use legcal_dataset::camera_file::{BoardRecord, ProjectionUncertainty, SkippedRecord, ViewRecord};
 use legcal_dataset::camera_formats::{self, CameraFormat};
-use legcal_dataset::config::BoardConfig;
+use legcal_dataset::config::{ArucoDictionary, BoardConfig, CharucoConfig};
 use legcal_dataset::{CameraFile, ToolStamp};
 use legcal_lens::CalibratedCamera;
 
@@ -198,6 +198,13 @@ fn camera_file(result: &CameraRun, board: &BoardSpec, folder: &Path) -> CameraFi
         board: Some(BoardRecord {
             inner_corners: [board.cols, board.rows],
             square: board.square,
+            charuco: board.charuco.and_then(|c| {
+                Some(CharucoConfig {
+                    squares: [board.cols + 1, board.rows + 1],
+                    marker: c.marker,
+                    dictionary: *ArucoDictionary::ALL.get(usize::try_from(c.dictionary).ok()?)?,
+                })
+            }),
         }),
         views,
         skipped: result
