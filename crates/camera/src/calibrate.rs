@@ -1,6 +1,13 @@
 //! Intrinsics from detected boards: OpenCV's `calibrateCameraExtended`, view rejection, and the
 //! full covariance of the intrinsics.
 //!
+//! Each calibration is OpenCV's run twice: from OpenCV's own start (distortion zero), and in
+//! two stages (k3, and k4–k6 of the rational model, held at zero, then all free from that
+//! result). Both minimise the same reprojection error and the lower is kept. Views that all lie
+//! near the image border (a ChArUco board half out of view) can lead the direct run into a
+//! minimum where k2 and k3 run away (k3 ≈ 2000, 4 px RMS, on one such rendered set of 20),
+//! which the staged run avoids; where the direct run is fine both end at the same minimum.
+//!
 //! Rejection: after each calibration the per-view RMS reprojection errors are computed (with our
 //! own camera model at OpenCV's solution); the worst view is dropped when its RMS exceeds
 //! `outlier_factor` × the median view RMS and `outlier_floor_px`, and the calibration runs
@@ -98,15 +105,16 @@ fn run_opencv(
     size: (u32, u32),
     options: &CalibrationOptions,
 ) -> Result<OpenCvFit, CameraError> {
-    let object: Vector<Point3f> = board
-        .object_points()
-        .iter()
-        .map(|p| Point3f::new(p.x as f32, p.y as f32, p.z as f32))
-        .collect();
     let mut object_points: Vector<Vector<Point3f>> = Vector::new();
     let mut image_points: Vector<Vector<Point2f>> = Vector::new();
     for detection in detections {
-        object_points.push(object.clone());
+        object_points.push(
+            detection
+                .object_points(board)
+                .iter()
+                .map(|p| Point3f::new(p.x as f32, p.y as f32, p.z as f32))
+                .collect(),
+        );
         image_points.push(
             detection
                 .corners
@@ -115,39 +123,50 @@ fn run_opencv(
                 .collect(),
         );
     }
-    let mut camera_matrix = Mat::default();
-    let mut dist = Mat::default();
-    let mut rvecs: Vector<Mat> = Vector::new();
-    let mut tvecs: Vector<Mat> = Vector::new();
-    let mut std_intrinsics = Mat::default();
-    let mut std_extrinsics = Mat::default();
-    let mut per_view = Mat::default();
-    let flags = if options.rational {
+    let model = if options.rational {
         opencv::calib3d::CALIB_RATIONAL_MODEL
     } else {
         0
     };
-    let criteria = TermCriteria::new(
-        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-        100,
-        f64::EPSILON,
-    )
-    .map_err(opencv_error("TermCriteria"))?;
-    opencv::calib3d::calibrate_camera_extended(
+    let image_size = Size::new(size.0 as i32, size.1 as i32);
+    // Straight from OpenCV's start (distortion zero), and in two stages: the highest radial
+    // terms held at zero first, then everything free from there. Both minimise the same
+    // reprojection error; the lower one is kept (see the module documentation).
+    let direct = opencv_calibration(&object_points, &image_points, image_size, None, model)?;
+    let held = opencv::calib3d::CALIB_FIX_K3
+        | if options.rational {
+            opencv::calib3d::CALIB_FIX_K4
+                | opencv::calib3d::CALIB_FIX_K5
+                | opencv::calib3d::CALIB_FIX_K6
+        } else {
+            0
+        };
+    let first = opencv_calibration(
         &object_points,
         &image_points,
-        Size::new(size.0 as i32, size.1 as i32),
-        &mut camera_matrix,
-        &mut dist,
-        &mut rvecs,
-        &mut tvecs,
-        &mut std_intrinsics,
-        &mut std_extrinsics,
-        &mut per_view,
-        flags,
-        criteria,
-    )
-    .map_err(opencv_error("calibrateCameraExtended"))?;
+        image_size,
+        None,
+        model | held,
+    )?;
+    let staged = opencv_calibration(
+        &object_points,
+        &image_points,
+        image_size,
+        Some((&first.camera_matrix, &first.dist)),
+        model | opencv::calib3d::CALIB_USE_INTRINSIC_GUESS,
+    )?;
+    let OpenCvCalibration {
+        camera_matrix,
+        dist,
+        rvecs,
+        tvecs,
+        std_intrinsics,
+        ..
+    } = if staged.rms < direct.rms {
+        staged
+    } else {
+        direct
+    };
     let at = |m: &Mat, i: i32| -> Result<f64, CameraError> {
         m.at::<f64>(i)
             .copied()
@@ -188,6 +207,69 @@ fn run_opencv(
     Ok(OpenCvFit { camera, poses, std })
 }
 
+/// What one `calibrateCameraExtended` call gives.
+struct OpenCvCalibration {
+    rms: f64,
+    camera_matrix: Mat,
+    dist: Mat,
+    rvecs: Vector<Mat>,
+    tvecs: Vector<Mat>,
+    std_intrinsics: Mat,
+}
+
+/// `calibrateCameraExtended` with `flags`, from `guess` (camera matrix, distortion) when given.
+fn opencv_calibration(
+    object_points: &Vector<Vector<Point3f>>,
+    image_points: &Vector<Vector<Point2f>>,
+    image_size: Size,
+    guess: Option<(&Mat, &Mat)>,
+    flags: i32,
+) -> Result<OpenCvCalibration, CameraError> {
+    let (mut camera_matrix, mut dist) = match guess {
+        Some((k, d)) => (
+            k.try_clone()
+                .map_err(opencv_error("copying the camera matrix"))?,
+            d.try_clone()
+                .map_err(opencv_error("copying the distortion"))?,
+        ),
+        None => (Mat::default(), Mat::default()),
+    };
+    let mut rvecs: Vector<Mat> = Vector::new();
+    let mut tvecs: Vector<Mat> = Vector::new();
+    let mut std_intrinsics = Mat::default();
+    let mut std_extrinsics = Mat::default();
+    let mut per_view = Mat::default();
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        100,
+        f64::EPSILON,
+    )
+    .map_err(opencv_error("TermCriteria"))?;
+    let rms = opencv::calib3d::calibrate_camera_extended(
+        object_points,
+        image_points,
+        image_size,
+        &mut camera_matrix,
+        &mut dist,
+        &mut rvecs,
+        &mut tvecs,
+        &mut std_intrinsics,
+        &mut std_extrinsics,
+        &mut per_view,
+        flags,
+        criteria,
+    )
+    .map_err(opencv_error("calibrateCameraExtended"))?;
+    Ok(OpenCvCalibration {
+        rms,
+        camera_matrix,
+        dist,
+        rvecs,
+        tvecs,
+        std_intrinsics,
+    })
+}
+
 /// Reprojection residuals of one view (px): `(rms, worst)`.
 fn view_errors(
     camera: &Camera,
@@ -225,7 +307,8 @@ pub fn calibrate(
             other_size: other.size,
         });
     }
-    let object = board.object_points();
+    let objects: Vec<Vec<Point3<f64>>> =
+        detections.iter().map(|d| d.object_points(board)).collect();
     let mut rejections: Vec<Option<String>> = vec![None; detections.len()];
     let (fit, used) = loop {
         let used: Vec<usize> = (0..detections.len())
@@ -233,10 +316,10 @@ pub fn calibrate(
             .collect();
         let views: Vec<&Detection> = used.iter().map(|&i| &detections[i]).collect();
         let fit = run_opencv(&views, board, first.size, options)?;
-        let errors: Vec<(f64, f64)> = views
+        let errors: Vec<(f64, f64)> = used
             .iter()
             .zip(&fit.poses)
-            .map(|(d, pose)| view_errors(&fit.camera, pose, &object, &d.corners))
+            .map(|(&i, pose)| view_errors(&fit.camera, pose, &objects[i], &detections[i].corners))
             .collect();
         let mut sorted: Vec<f64> = errors.iter().map(|e| e.0).collect();
         sorted.sort_by(f64::total_cmp);
@@ -273,7 +356,12 @@ pub fn calibrate(
     let mut count = 0usize;
     let mut used_corners = Vec::new();
     for (k, &i) in used.iter().enumerate() {
-        let (rms, worst) = view_errors(&fit.camera, &fit.poses[k], &object, &detections[i].corners);
+        let (rms, worst) = view_errors(
+            &fit.camera,
+            &fit.poses[k],
+            &objects[i],
+            &detections[i].corners,
+        );
         sum_sq += rms * rms * detections[i].corners.len() as f64;
         count += detections[i].corners.len();
         used_corners.extend_from_slice(&detections[i].corners);
@@ -282,7 +370,7 @@ pub fn calibrate(
         views[i].worst_px = worst;
         views[i].cam_from_board = Some(fit.poses[k]);
         views[i].corners_px = detections[i].corners.clone();
-        views[i].residuals_px = object
+        views[i].residuals_px = objects[i]
             .iter()
             .zip(&detections[i].corners)
             .map(|(x, observed)| {
@@ -293,8 +381,11 @@ pub fn calibrate(
             .collect();
     }
     let rms_px = (sum_sq / count as f64).sqrt();
-    let used_detections: Vec<&Detection> = used.iter().map(|&i| &detections[i]).collect();
-    let covariance = intrinsics_covariance(&fit.camera, &fit.poses, &used_detections, &object)
+    let used_views: Vec<View> = used
+        .iter()
+        .map(|&i| (objects[i].as_slice(), detections[i].corners.as_slice()))
+        .collect();
+    let covariance = intrinsics_covariance(&fit.camera, &fit.poses, &used_views)
         .ok_or_else(|| {
             CameraError::Unusable(
                 "the information matrix is singular: the views do not determine the intrinsics (tilt the board, fill the image)".to_string(),
@@ -312,20 +403,22 @@ pub fn calibrate(
     })
 }
 
+/// One view's corners: board-frame positions (m) and where they were found (px).
+type View<'a> = (&'a [Point3<f64>], &'a [Vector2<f64>]);
+
 /// The intrinsics block of `σ² (JᵀJ)⁻¹` (see the module documentation).
 fn intrinsics_covariance(
     camera: &Camera,
     poses: &[Isometry3<f64>],
-    detections: &[&Detection],
-    object: &[Point3<f64>],
+    views: &[View],
 ) -> Option<DMatrix<f64>> {
     let n = camera.params().len();
     let unknowns = n + 6 * poses.len();
     let mut jtj = DMatrix::<f64>::zeros(unknowns, unknowns);
     let mut sum_sq = 0.0;
     let mut residuals = 0usize;
-    for (v, (pose, detection)) in poses.iter().zip(detections).enumerate() {
-        for (x, observed) in object.iter().zip(&detection.corners) {
+    for (v, (pose, (object, corners))) in poses.iter().zip(views).enumerate() {
+        for (x, observed) in object.iter().zip(corners.iter()) {
             let p = pose * x;
             let (pixel, j_point, j_params) = camera.project_with_jacobians(&p)?;
             let r = pixel - observed;

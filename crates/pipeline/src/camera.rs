@@ -5,12 +5,12 @@
 
 use std::path::{Path, PathBuf};
 
-use legcal_camera::{BoardSpec, CalibrationOptions, CameraRun};
+use legcal_camera::{BoardSpec, CalibrationOptions, CameraRun, Charuco};
 use legcal_dataset::camera_file::{
     BoardRecord, CrossValidationRecord, ProjectionUncertainty, SkippedRecord, ViewRecord,
 };
 use legcal_dataset::camera_formats::{self, CameraFormat};
-use legcal_dataset::config::BoardConfig;
+use legcal_dataset::config::{ArucoDictionary, BoardConfig, CharucoConfig};
 use legcal_dataset::{CameraFile, ToolStamp};
 use legcal_lens::CalibratedCamera;
 
@@ -84,10 +84,15 @@ impl CameraStage {
 
 /// The detector's board for an i4.toml board (`[calibration_board]`, `[plate_board]`).
 pub fn board_spec(board: &BoardConfig) -> BoardSpec {
+    let [cols, rows] = board.inner_corner_grid();
     BoardSpec {
-        cols: board.inner_corners[0],
-        rows: board.inner_corners[1],
+        cols,
+        rows,
         square: board.square,
+        charuco: board.charuco().map(|c| Charuco {
+            marker: c.marker,
+            dictionary: c.dictionary.opencv_id(),
+        }),
     }
 }
 
@@ -219,6 +224,13 @@ fn camera_file(result: &CameraRun, board: &BoardSpec, folder: &Path) -> CameraFi
         board: Some(BoardRecord {
             inner_corners: [board.cols, board.rows],
             square: board.square,
+            charuco: board.charuco.and_then(|c| {
+                Some(CharucoConfig {
+                    squares: [board.cols + 1, board.rows + 1],
+                    marker: c.marker,
+                    dictionary: *ArucoDictionary::ALL.get(usize::try_from(c.dictionary).ok()?)?,
+                })
+            }),
         }),
         views,
         skipped: result
