@@ -224,3 +224,23 @@ fn a_plate_board_half_hidden_by_a_bar_is_found_in_the_part_that_shows() {
         "board origin {origin_error:.4} m from the truth"
     );
 }
+
+#[test]
+fn chessboard_photos_for_a_charuco_board_say_which_board_was_looked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["0001.png", "0002.png"] {
+        let from = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../calib-data/sample/camera")
+            .join(name);
+        std::fs::copy(from, dir.path().join(name)).unwrap();
+    }
+    let error = run(dir.path(), &charuco_board(), &CalibrationOptions::default(), &|| {})
+        .err()
+        .expect("no ChArUco board in chessboard photos");
+    let text = error.to_string();
+    assert!(
+        text.contains("the 12×9-square ChArUco board was found in 0 photo(s)")
+            && !text.contains("inner corners"),
+        "{text}"
+    );
+}

@@ -63,14 +63,15 @@ pub enum CameraError {
         path: PathBuf,
     },
     /// The board was found in too few photos to calibrate.
-    #[error("the {cols}×{rows} board was found in {found} photo(s) of {path}, at least {needed} are needed{hint}")]
+    #[error(
+        "the {board} was found in {found} photo(s) of {path}, at least {needed} are needed{hint}"
+    )]
     TooFewViews {
         /// The folder.
         path: PathBuf,
-        /// Inner corners per row of the board looked for.
-        cols: u32,
-        /// Inner corners per column of the board looked for.
-        rows: u32,
+        /// The board looked for, in words: `9×6 board` (inner corners) for a chessboard,
+        /// `12×9-square ChArUco board` for a ChArUco board.
+        board: String,
         /// Photos in which it was found.
         found: usize,
         /// Photos needed ([`run::MIN_VIEWS`]).

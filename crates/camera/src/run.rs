@@ -92,7 +92,8 @@ pub fn run(
             .map(|(p, _)| p)
             .collect();
         let mut hint = String::new();
-        if detections.is_empty() {
+        // The nearby sizes are chessboards' (a ChArUco board's squares come from i4.toml).
+        if detections.is_empty() && board.charuco.is_none() {
             if let Some(first) = readable.first() {
                 let sizes = suggest_board_sizes(first, board);
                 if !sizes.is_empty() {
@@ -110,8 +111,10 @@ pub fn run(
         }
         return Err(CameraError::TooFewViews {
             path: folder.to_path_buf(),
-            cols: board.cols,
-            rows: board.rows,
+            board: match board.charuco {
+                None => format!("{}×{} board", board.cols, board.rows),
+                Some(_) => format!("{}×{}-square ChArUco board", board.cols + 1, board.rows + 1),
+            },
             found: detections.len(),
             needed: MIN_VIEWS,
             hint,

@@ -75,6 +75,14 @@ fn bad_files_are_skipped_with_a_warning_and_the_rest_calibrates() {
     for beside in ["camera.yml", "camera-ros.yaml", "camera.cameramodel"] {
         assert!(dir.path().join(beside).exists(), "{beside}");
     }
+    // The printout says what the cross-validation of camera.json says.
+    let cross = file.cross_validation.as_ref().unwrap();
+    let printed = String::from_utf8_lossy(&out.stdout);
+    let line = format!(
+        "cross-validation ({} + {} views): The two halves differ by {:.3} px RMS",
+        cross.views[0], cross.views[1], cross.rms_px
+    );
+    assert!(printed.contains(&line), "{line:?} missing in {printed}");
     // Worst view first.
     let rms: Vec<f64> = file.views.iter().filter_map(|v| v.rms_px).collect();
     assert!(rms.windows(2).all(|w| w[0] >= w[1]), "{rms:?}");

@@ -311,6 +311,14 @@ pub fn summary(file: &CameraFile) -> String {
             u.expected_rms_px
         ));
     }
+    if let Some(c) = &file.cross_validation {
+        text.push_str(&format!(
+            "cross-validation ({} + {} views): {}\n",
+            c.views[0],
+            c.views[1],
+            legcal_report::camera::cross_validation_verdict(c.rms_px, c.predicted_rms_px)
+        ));
+    }
     text.push_str("views, worst first:\n");
     for view in &file.views {
         match (&view.rejection, view.rms_px) {
