@@ -234,9 +234,14 @@ fn chessboard_photos_for_a_charuco_board_say_which_board_was_looked_for() {
             .join(name);
         std::fs::copy(from, dir.path().join(name)).unwrap();
     }
-    let error = run(dir.path(), &charuco_board(), &CalibrationOptions::default(), &|| {})
-        .err()
-        .expect("no ChArUco board in chessboard photos");
+    let Err(error) = run(
+        dir.path(),
+        &charuco_board(),
+        &CalibrationOptions::default(),
+        &|| {},
+    ) else {
+        panic!("a ChArUco board found in chessboard photos");
+    };
     let text = error.to_string();
     assert!(
         text.contains("the 12×9-square ChArUco board was found in 0 photo(s)")

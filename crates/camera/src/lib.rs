@@ -70,15 +70,15 @@ pub enum CameraError {
         /// The folder.
         path: PathBuf,
         /// The board looked for, in words: `9×6 board` (inner corners) for a chessboard,
-        /// `12×9-square ChArUco board` for a ChArUco board.
-        board: String,
+        /// `12×9-square ChArUco board` for a ChArUco board (boxed: the error stays small).
+        board: Box<str>,
         /// Photos in which it was found.
         found: usize,
         /// Photos needed ([`run::MIN_VIEWS`]).
         needed: usize,
         /// Empty, or `"; <photo> shows a board of …"` when a nearby board size is found in a
         /// photo where the given one is not.
-        hint: String,
+        hint: Box<str>,
     },
     /// The photos do not all have one size.
     #[error("photos of different sizes in one calibration: {first} is {first_size:?}, {other} is {other_size:?}")]

@@ -114,10 +114,11 @@ pub fn run(
             board: match board.charuco {
                 None => format!("{}×{} board", board.cols, board.rows),
                 Some(_) => format!("{}×{}-square ChArUco board", board.cols + 1, board.rows + 1),
-            },
+            }
+            .into(),
             found: detections.len(),
             needed: MIN_VIEWS,
-            hint,
+            hint: hint.into(),
         });
     }
     let options = CalibrationOptions {
