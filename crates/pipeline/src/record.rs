@@ -284,6 +284,7 @@ impl RunResult {
             params: self.param_rows(),
             nuisance: nuisance_rows(refined),
             variance_factor: refined.variance_factor,
+            centre_spread_px: refined.centre_spread_px,
             intrinsics_modes: self.mode_rows(),
             chosen_mode: self.mode.name().to_string(),
             focal_prior_std: file.std.as_ref().map_or(0.0, |s| (s.fx + s.fy) / 2.0)

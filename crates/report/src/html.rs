@@ -106,6 +106,8 @@ pub struct ReportInput {
     pub nuisance: Vec<(String, String)>,
     /// χ² of the limb residuals over its degrees of freedom.
     pub variance_factor: f64,
+    /// The bars' centre lines' spread beyond their noise (px), included in the std.
+    pub centre_spread_px: f64,
     /// The refinement under each treatment of the intrinsics.
     pub intrinsics_modes: Vec<ModeRow>,
     /// The treatment whose result is reported.
@@ -405,9 +407,10 @@ fn write_parameters(page: &mut String, input: &ReportInput) {
     }
     let _ = write!(
         page,
-        "</table><p>Limb residuals are {:.2}× the size their covariances predict (variance factor {:.3}); the standard deviations above include that factor.</p>",
+        "</table><p>Limb residuals are {:.2}× the size their covariances predict (variance factor {:.3}); the bars' centre lines spread {:.3} px beyond their noise, each bar's points together. The standard deviations above include both: the factor, and each bar's centre off by that spread.</p>",
         input.variance_factor.sqrt(),
-        input.variance_factor
+        input.variance_factor,
+        input.centre_spread_px
     );
 }
 
