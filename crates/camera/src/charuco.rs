@@ -23,13 +23,11 @@ use std::path::Path;
 
 use nalgebra::Vector2;
 use opencv::aruco::{self, CharucoBoard, CharucoBoardTrait};
-use opencv::core::{
-    Mat, MatTraitConst, MatTraitConstManual, Point2f, Ptr, Size, TermCriteria, TermCriteria_Type,
-    Vector,
-};
-use opencv::imgproc;
+use opencv::core::{Mat, MatTraitConst, MatTraitConstManual, Point2f, Ptr, Size, Vector};
 
-use crate::detect::{smallest_spacing, BoardSpec, Charuco, Detection, DetectionOutcome};
+use crate::detect::{
+    refine_corners, smallest_spacing, BoardSpec, Charuco, Detection, DetectionOutcome,
+};
 
 /// Fewest corners a ChArUco detection is kept with.
 pub const MIN_CORNERS: usize = 8;
@@ -165,20 +163,7 @@ pub(crate) fn detect(
         .iter()
         .map(|p| Point2f::new(p.x as f32, p.y as f32))
         .collect();
-    let criteria = TermCriteria::new(
-        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-        100,
-        1e-4,
-    )
-    .map_err(|e| e.message)?;
-    imgproc::corner_sub_pix(
-        grey,
-        &mut refined,
-        Size::new(half, half),
-        Size::new(-1, -1),
-        criteria,
-    )
-    .map_err(|e| e.message)?;
+    refine_corners(grey, &mut refined, half)?;
     Ok(DetectionOutcome::Found(Detection {
         image: path.to_path_buf(),
         size,

@@ -334,6 +334,29 @@ fn classic(image: &Mat, pattern: Size) -> Result<Option<Vector<Point2f>>, String
     Ok(found.then_some(corners))
 }
 
+/// `cornerSubPix` on `corners` in a window of `half` px each side (100 iterations or 1e-4 px),
+/// the refinement of both the chessboard and the ChArUco corners.
+pub(crate) fn refine_corners(
+    grey: &Mat,
+    corners: &mut Vector<Point2f>,
+    half: i32,
+) -> Result<(), String> {
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        100,
+        1e-4,
+    )
+    .map_err(|e| e.message)?;
+    imgproc::corner_sub_pix(
+        grey,
+        corners,
+        Size::new(half, half),
+        Size::new(-1, -1),
+        criteria,
+    )
+    .map_err(|e| e.message)
+}
+
 /// The board's corners in `grey` (a photo or part of one, `path` names it): the classic
 /// detector (at half size first, [`classic_at_half_size`]) with `cornerSubPix` at full size,
 /// then, if `exhaustive`, `findChessboardCornersSB`.
@@ -362,20 +385,7 @@ fn detect_in_grey(
         let spacing_px = smallest_spacing(&to_vectors(&found_corners), &all_ids, board);
         let half = ((WINDOW_FRACTION * spacing_px).round() as i32)
             .clamp(MIN_WINDOW_HALF_PX, MAX_WINDOW_HALF_PX);
-        let criteria = TermCriteria::new(
-            TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-            100,
-            1e-4,
-        )
-        .map_err(|e| e.message)?;
-        imgproc::corner_sub_pix(
-            grey,
-            &mut found_corners,
-            Size::new(half, half),
-            Size::new(-1, -1),
-            criteria,
-        )
-        .map_err(|e| e.message)?;
+        refine_corners(grey, &mut found_corners, half)?;
         return Ok(DetectionOutcome::Found(Detection {
             image: path.to_path_buf(),
             size,
