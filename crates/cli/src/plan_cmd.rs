@@ -130,9 +130,24 @@ fn setup_of(args: &Args) -> Result<(Setup, PathBuf)> {
     Ok((setup, folder))
 }
 
+/// The page beside the plan: `.csv` replaced by `.html`, any other name given `.html` (a dot
+/// inside the name, `plan.v2`, is not an extension to replace).
+fn page_beside(plan: &Path) -> PathBuf {
+    let name = plan
+        .file_name()
+        .map_or_else(|| "plan".to_string(), |s| s.to_string_lossy().into_owned());
+    let stem = match name.len().checked_sub(4) {
+        Some(cut) if name.is_char_boundary(cut) && name[cut..].eq_ignore_ascii_case(".csv") => {
+            &name[..cut]
+        }
+        _ => &name,
+    };
+    plan.with_file_name(format!("{stem}.html"))
+}
+
 pub fn run(args: &Args, _ui: &Ui) -> Result<Outcome> {
     let overwrite = overwrite_of(args.force);
-    let html_path = args.out.with_extension("html");
+    let html_path = page_beside(&args.out);
     if args.check.is_none() {
         check_writable(&args.out, overwrite)?;
     }
@@ -252,4 +267,17 @@ pub fn run(args: &Args, _ui: &Ui) -> Result<Outcome> {
     write_file(&html_path, &text, overwrite)?;
     println!("written: {}, {}", args.out.display(), html_path.display());
     Ok(Outcome::Ok)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_page_is_beside_the_plan_whatever_its_name() {
+        let page = |plan: &str| page_beside(Path::new(plan)).to_string_lossy().into_owned();
+        assert_eq!(page("out/plan.csv"), "out/plan.html");
+        assert_eq!(page("out/plan.v2"), "out/plan.v2.html");
+        assert_eq!(page("plan40.CSV"), "plan40.html");
+    }
 }

@@ -139,11 +139,24 @@ pub fn load(path: &Path) -> Result<(CameraFile, CameraFormat), DatasetError> {
 
 /// The files written beside `camera_json` (`DIR/STEM.json`): `DIR/STEM.yml` (OpenCV),
 /// `DIR/STEM-ros.yaml` (ROS) and `DIR/STEM.cameramodel` (mrcal), with their text for `file`.
+/// Only a `.json` ending is taken off the name: `cam-blur1.3` gives `cam-blur1.3.yml`, not
+/// `cam-blur1.yml` (a dot inside a name is not an extension to replace).
 pub fn companions(camera_json: &Path) -> [(PathBuf, CameraFormat); 3] {
-    let stem = camera_json.file_stem().map_or_else(
+    let name = camera_json.file_name().map_or_else(
         || "camera".to_string(),
         |s| s.to_string_lossy().into_owned(),
     );
+    let stem = match name.len().checked_sub(5) {
+        Some(cut) if name.is_char_boundary(cut) && name[cut..].eq_ignore_ascii_case(".json") => {
+            name[..cut].to_string()
+        }
+        _ => name,
+    };
+    let stem = if stem.is_empty() {
+        "camera".to_string()
+    } else {
+        stem
+    };
     let beside = |name: String| camera_json.with_file_name(name);
     [
         (beside(format!("{stem}.yml")), CameraFormat::OpenCvYaml),
@@ -324,6 +337,23 @@ pub(crate) fn syntax(path: &Path, message: String) -> DatasetError {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn companions_keep_a_dot_inside_the_name() {
+        let names =
+            |path: &str| companions(Path::new(path)).map(|(p, _)| p.to_string_lossy().into_owned());
+        assert_eq!(
+            names("out/cam-blur1.3-jpeg90"),
+            [
+                "out/cam-blur1.3-jpeg90.yml",
+                "out/cam-blur1.3-jpeg90-ros.yaml",
+                "out/cam-blur1.3-jpeg90.cameramodel"
+            ]
+        );
+        assert_eq!(names("out/camera.JSON")[0], "out/camera.yml");
+        assert_eq!(names("out/v1.2.json")[1], "out/v1.2-ros.yaml");
+        assert_eq!(names("out/.json")[2], "out/camera.cameramodel");
+    }
 
     #[test]
     fn floats_read_back_exactly_and_keep_a_dot_for_pyyaml() {
