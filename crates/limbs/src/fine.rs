@@ -53,6 +53,9 @@ pub struct LimbPair {
     pub rms: f64,
     /// Fitted together with the partner beside it.
     pub with_partner: bool,
+    /// Each limb's contrast: the profile's level just inside it against the background beside
+    /// it, grey levels.
+    pub limb_contrast: [f64; 2],
 }
 
 /// The pixels around a station: position across the bar (px from the station centre along its
@@ -304,6 +307,7 @@ pub fn limb_pair(photo: &Photo, s: &Station, how: &StationFit) -> Result<LimbPai
         theta: f.theta,
         rms: f.rms,
         with_partner: samples.other.is_some(),
+        limb_contrast: f.limb_contrast,
     })
 }
 
