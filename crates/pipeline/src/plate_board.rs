@@ -35,8 +35,13 @@ use crate::Observer;
 /// Margin of the first pass's square about the projected sphere (a fraction of its radius):
 /// the lens' distortion and the model's error.
 const COARSE_MARGIN: f64 = 0.25;
-/// Margin of the second pass's box about the predicted corners, in board squares.
-const FINE_MARGIN_SQUARES: f64 = 1.5;
+/// Margin of the second pass's box about the predicted corners, in board squares: the classic
+/// detector wants a light border about the board and whole squares at its edge.
+const FINE_MARGIN_SQUARES: f64 = 3.0;
+/// Photos (spread over the set) of the first pass: the board's place on part a is their
+/// detections' median; the others are searched in the second pass's box only (the first pass's
+/// square is 4–5 times the box on a side, and its search time grows with its area).
+const LEARNING_PHOTOS: usize = 4;
 
 /// Part a's frame (base axes, origin `C_a`) in the camera frame for each photo, by the model;
 /// `None` where the model cannot place the plate.
@@ -195,41 +200,59 @@ pub(crate) fn detections(
         * ((board.cols as f64 + 1.0).powi(2) + (board.rows as f64 + 1.0).powi(2)).sqrt();
     let radius = params.s + half_diagonal;
     observer.begin("plate board", photos.len());
-    let first: Vec<Option<Detection>> = photos
-        .par_iter()
-        .zip(&part_a)
-        .map(|(photo, pose)| {
-            let region = pose.and_then(|p| coarse_region(camera, &(p * Point3::origin()), radius));
-            let outcome = region.and_then(|r| {
-                found(detect_in_region(
-                    &dataset.join(&photo.image),
-                    board,
-                    r,
-                    false,
-                ))
-            });
-            observer.step();
-            outcome
-        })
+    let coarse = |i: usize| -> Option<Detection> {
+        let region = part_a[i].and_then(|p| coarse_region(camera, &(p * Point3::origin()), radius));
+        let outcome = region.and_then(|r| {
+            found(detect_in_region(
+                &dataset.join(&photos[i].image),
+                board,
+                r,
+                false,
+            ))
+        });
+        observer.step();
+        outcome
+    };
+    // The first pass in a few photos spread over the set; in the rest too only where those
+    // give no placement.
+    let mut first: Vec<Option<Detection>> = vec![None; photos.len()];
+    let mut searched = vec![false; photos.len()];
+    let learners: Vec<usize> = (0..LEARNING_PHOTOS.min(photos.len()))
+        .map(|k| k * photos.len() / LEARNING_PHOTOS.min(photos.len()))
         .collect();
-    observer.end();
-    let seen: Vec<(&Detection, &Isometry3<f64>)> = first
-        .iter()
-        .zip(&part_a)
-        .filter_map(|(d, p)| Some((d.as_ref()?, p.as_ref()?)))
-        .collect();
-    let Some(part_a_from_board) = learn_placement(&seen, board, camera) else {
+    let mut part_a_from_board = None;
+    for round in [learners, (0..photos.len()).collect()] {
+        let round: Vec<usize> = round.into_iter().filter(|&i| !searched[i]).collect();
+        let found_now: Vec<(usize, Option<Detection>)> =
+            round.par_iter().map(|&i| (i, coarse(i))).collect();
+        for (i, d) in found_now {
+            searched[i] = true;
+            first[i] = d;
+        }
+        let seen: Vec<(&Detection, &Isometry3<f64>)> = first
+            .iter()
+            .zip(&part_a)
+            .filter_map(|(d, p)| Some((d.as_ref()?, p.as_ref()?)))
+            .collect();
+        part_a_from_board = learn_placement(&seen, board, camera);
+        if part_a_from_board.is_some() {
+            break;
+        }
+    }
+    let Some(part_a_from_board) = part_a_from_board else {
+        observer.end();
         // Nowhere near the plate: the whole photos, as the detector alone.
         return photos
             .par_iter()
             .map(|photo| found(detect_one(&dataset.join(&photo.image), board)))
             .collect();
     };
-    photos
+    let result = photos
         .par_iter()
         .zip(first)
         .zip(&part_a)
-        .map(|((photo, first), pose)| {
+        .zip(&searched)
+        .map(|(((photo, first), pose), searched)| {
             let Some(predicted) =
                 pose.and_then(|p| predicted_corners(board, camera, &(p * part_a_from_board)))
             else {
@@ -244,10 +267,15 @@ pub(crate) fn detections(
                     region,
                     true,
                 ))
-            })?;
-            Some(in_predicted_order(detection, &predicted, board))
+            });
+            if !searched {
+                observer.step();
+            }
+            Some(in_predicted_order(detection?, &predicted, board))
         })
-        .collect()
+        .collect();
+    observer.end();
+    result
 }
 
 /// The predicted corners' largest spacing along a row, px (a board square's size).
