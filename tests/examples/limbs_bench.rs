@@ -83,12 +83,13 @@ fn main() {
     );
     for &i in &sample {
         let (w, h) = (camera.width as usize, camera.height as usize);
-        let started = Instant::now();
-        pyramid.update(&photos[i], w, h);
-        gradients += started.elapsed().as_secs_f64();
         let Ok(predicted) = legcal_limbs::predict::predict(&camera, &prior, &rows[i].q) else {
             continue;
         };
+        let started = Instant::now();
+        let factor = legcal_limbs::search::reduction(&predicted);
+        pyramid.update(&photos[i], w, h, factor);
+        gradients += started.elapsed().as_secs_f64();
         let started = Instant::now();
         let centre = nalgebra::Vector2::new(camera.cx, camera.cy);
         let _ = legcal_limbs::search::locate(&pyramid, &predicted, &SearchRange::default(), centre);

@@ -22,7 +22,7 @@ mod locate;
 
 use nalgebra::{Rotation2, Vector2};
 
-use crate::predict::Station;
+use crate::predict::{BarPrediction, Station};
 
 pub use locate::locate;
 
@@ -150,13 +150,73 @@ fn limb_points(s: &Station) -> [(Vector2<f64>, Vector2<f64>); 2] {
     [(s.centre - reach, s.normal), (s.centre + reach, -s.normal)]
 }
 
-/// The buffers of [`blur`]: its pass along x and its result; and a smoothed image on every
-/// second pixel.
+/// The buffers of [`blur`]: its pass along x and its result; a smoothed image on every
+/// second pixel; and the photo reduced for the search ([`reduce`]).
 #[derive(Default)]
 struct Scratch {
     across: Vec<f32>,
     smooth: Vec<f32>,
     half: Vec<f32>,
+    reduced: Vec<f32>,
+}
+
+/// The half-width of the bars that the search's steps, ranges and smoothings are set for, px:
+/// the narrowest of the sample's (1024×768, 780 px focal length) are 4.1–4.7 px, its widest
+/// 5.2 px. Photos whose bars are several times that (a higher resolution, a longer lens) are
+/// searched on the photo reduced by [`reduction`], where the bars are again that wide.
+pub const SEARCH_HALF_WIDTH_PX: f64 = 4.0;
+
+/// The factor the photo is reduced by for the search ([`Gradients::update`]): the largest
+/// whole number that leaves the narrowest bar (the median half-width of its predicted
+/// stations) at least [`SEARCH_HALF_WIDTH_PX`] wide; 1 when no bar is predicted in the photo.
+///
+/// The search finds a bar to a fraction of its width (its last step is 0.25 px on bars of
+/// 4–5 px half-width); the profile fits after it read the photo itself at full resolution
+/// around each station. On a photo reduced `k` times, the gradients take a `k²`-th of the
+/// memory and the time, and the ranges and steps in px keep their meaning (a camera-placement
+/// error of a degree moves the bars by the same reduced pixels at any resolution).
+pub fn reduction(predicted: &[BarPrediction]) -> usize {
+    let narrowest = predicted
+        .iter()
+        .filter(|b| !b.stations.is_empty())
+        .map(|b| {
+            let mut widths: Vec<f64> = b.stations.iter().map(|s| s.half_width).collect();
+            widths.sort_by(f64::total_cmp);
+            widths[widths.len() / 2]
+        })
+        .fold(f64::INFINITY, f64::min);
+    if narrowest.is_finite() {
+        ((narrowest / SEARCH_HALF_WIDTH_PX).floor() as usize).max(1)
+    } else {
+        1
+    }
+}
+
+/// The mean of every `factor`×`factor` block of a `width`×`height` image (the last
+/// `width % factor` columns and `height % factor` rows left out) into `out`, and its size:
+/// block `(i, j)`'s centre is the photo's point `factor·(i, j) + (factor − 1)/2`
+/// ([`Gradients::grid_point`]).
+fn reduce(
+    image: &[f32],
+    width: usize,
+    height: usize,
+    factor: usize,
+    out: &mut Vec<f32>,
+) -> (usize, usize) {
+    // `factor` is at most the photo's width and height ([`Gradients::update`]): `w`, `h` ≥ 1.
+    let (w, h) = (width / factor, height / factor);
+    out.clear();
+    out.resize(w * h, 0.0);
+    let scale = 1.0 / (factor * factor) as f32;
+    for (y, target) in out.chunks_exact_mut(w).enumerate() {
+        for row in image.chunks_exact(width).skip(y * factor).take(factor) {
+            for (t, block) in target.iter_mut().zip(row.chunks_exact(factor)) {
+                *t += block.iter().sum::<f32>();
+            }
+        }
+        target.iter_mut().for_each(|t| *t *= scale);
+    }
+    (w, h)
 }
 
 /// `buffer` at `n` values, its allocation and old values kept: every caller overwrites them all
@@ -577,7 +637,8 @@ impl Default for SearchRange {
     }
 }
 
-/// The photo's gradients at the three smoothings the search reads.
+/// The photo's gradients at the three smoothings the search reads, on the photo reduced by
+/// [`Gradients::factor`] (the search works on that grid: [`Gradients::to_grid`]).
 #[derive(Default)]
 pub struct Gradients {
     /// σ 1 px: the last steps.
@@ -589,24 +650,74 @@ pub struct Gradients {
     /// The coarse one split by phases of its 6-px shifts (3 of its cells).
     coarse_phases: Phases,
     scratch: Scratch,
+    /// The photo's pixels per grid point in each direction (0 before the first update).
+    factor: usize,
 }
 
 impl Gradients {
-    /// The gradients of a grey photo (row-major, `width × height` px).
+    /// The gradients of a grey photo (row-major, `width × height` px) at full resolution.
     pub fn new(image: &[f32], width: usize, height: usize) -> Gradients {
         let mut gradients = Gradients::default();
-        gradients.update(image, width, height);
+        gradients.update(image, width, height, 1);
         gradients
     }
 
-    /// The gradients of another photo, in the buffers of these: some 27 MB per 1024×768
-    /// photo that a new allocation would take from the system page by page again (its page
-    /// faults were 40 % of the gradients' time).
+    /// The photo's pixels per grid point of the gradients, in each direction.
+    pub fn factor(&self) -> usize {
+        self.factor.max(1)
+    }
+
+    /// A point of the photo (px) on the gradients' grid: block `i`'s centre, the photo's
+    /// `factor·i + (factor − 1)/2`, at `i`.
+    pub fn grid_point(&self, p: Vector2<f64>) -> Vector2<f64> {
+        let k = self.factor() as f64;
+        (p - Vector2::repeat((k - 1.0) / 2.0)) / k
+    }
+
+    /// A point of the gradients' grid on the photo (px): [`Gradients::grid_point`]'s inverse.
+    pub fn photo_point(&self, p: Vector2<f64>) -> Vector2<f64> {
+        let k = self.factor() as f64;
+        p * k + Vector2::repeat((k - 1.0) / 2.0)
+    }
+
+    /// A station of the photo on the gradients' grid: its centre at [`Gradients::grid_point`],
+    /// its half-width in the grid's pixels.
+    pub fn to_grid(&self, s: &Station) -> Station {
+        Station {
+            centre: self.grid_point(s.centre),
+            half_width: s.half_width / self.factor() as f64,
+            ..*s
+        }
+    }
+
+    /// A station on the gradients' grid back on the photo: [`Gradients::to_grid`]'s inverse.
+    pub fn from_grid(&self, s: &Station) -> Station {
+        Station {
+            centre: self.photo_point(s.centre),
+            half_width: s.half_width * self.factor() as f64,
+            ..*s
+        }
+    }
+
+    /// The gradients of another photo, reduced by `factor` ([`reduction`]; 1: at full
+    /// resolution), in the buffers of these: some 27 MB per 1024×768 grid that a new
+    /// allocation would take from the system page by page again (its page faults were 40 % of
+    /// the gradients' time).
     ///
     /// The coarse one from the broad one's smoothed image on every second pixel (σ 2.5 px
     /// passes 5e-4 of its Nyquist frequency), smoothed again by σ 2.17 of those pixels: σ 5 px
-    /// in all, for a fifth of the taps of smoothing the photo by 5 px directly.
-    pub fn update(&mut self, image: &[f32], width: usize, height: usize) {
+    /// in all, for a fifth of the taps of smoothing the photo by 5 px directly. All three
+    /// smoothings are in the reduced photo's pixels.
+    pub fn update(&mut self, image: &[f32], width: usize, height: usize, factor: usize) {
+        // Never so far that the grid would be empty.
+        let factor = factor.clamp(1, width.min(height).max(1));
+        let mut reduced = std::mem::take(&mut self.scratch.reduced);
+        let (image, width, height) = if factor == 1 {
+            (image, width, height)
+        } else {
+            let (w, h) = reduce(image, width, height, factor, &mut reduced);
+            (&reduced[..], w, h)
+        };
         let scratch = &mut self.scratch;
         self.fine.update(image, width, height, 1.0, scratch);
         self.broad.update(image, width, height, 2.5, scratch);
@@ -617,6 +728,8 @@ impl Gradients {
         scratch.half = half;
         self.coarse.differentiate(&scratch.smooth, w, h, 2);
         self.coarse_phases.update(&self.coarse, 3);
+        self.scratch.reduced = reduced;
+        self.factor = factor;
     }
 }
 
@@ -662,7 +775,7 @@ mod tests {
         let mut reused = Gradients::new(&image(61, 47, 1), 61, 47);
         for (width, height) in [(40, 33), (61, 47)] {
             let photo = image(width, height, 2);
-            reused.update(&photo, width, height);
+            reused.update(&photo, width, height, 1);
             let fresh = Gradients::new(&photo, width, height);
             for (a, b) in [
                 (&reused.fine, &fresh.fine),
@@ -677,6 +790,161 @@ mod tests {
                 (&a.dx, &a.dy, &a.starts) == (&b.dx, &b.dy, &b.starts),
                 "{width}×{height}: the phases differ"
             );
+        }
+    }
+
+    /// A bar of leg 0 with `half_widths` px at its stations (the other fields are not read).
+    fn bar_of_widths(side: legcal_model::Side, half_widths: &[f64]) -> BarPrediction {
+        BarPrediction {
+            leg: 0,
+            side,
+            top_in_cam: nalgebra::Point3::origin(),
+            u_in_cam: nalgebra::Vector3::z(),
+            stations: half_widths
+                .iter()
+                .enumerate()
+                .map(|(k, &half_width)| Station {
+                    s: k as f64,
+                    centre: Vector2::new(100.0, 10.0 * k as f64),
+                    normal: Vector2::x(),
+                    half_width,
+                })
+                .collect(),
+        }
+    }
+
+    /// The reduction leaves the narrowest bar (by its median station) at least
+    /// `SEARCH_HALF_WIDTH_PX` wide, and the sample's bars (4.1–5.2 px) at full resolution.
+    #[test]
+    fn the_reduction_keeps_the_narrowest_bar_as_wide_as_the_search_is_set_for() {
+        use legcal_model::Side::{Minus, Plus};
+        let cases: [(&[&[f64]], usize); 6] = [
+            (&[&[4.1, 4.6, 5.2], &[4.7, 5.0]], 1),
+            (&[&[7.9, 7.9, 7.9]], 1),
+            (&[&[16.0, 16.5, 19.0], &[21.0, 22.0]], 4),
+            // The narrowest bar decides, not the widest.
+            (&[&[9.0, 9.0], &[30.0, 31.0]], 2),
+            // A bar's median, not its narrowest end.
+            (&[&[1.0, 20.0, 20.5]], 5),
+            (&[&[]], 1),
+        ];
+        for (bars, expected) in cases {
+            let predicted: Vec<BarPrediction> = bars
+                .iter()
+                .zip([Plus, Minus])
+                .map(|(widths, side)| bar_of_widths(side, widths))
+                .collect();
+            assert_eq!(reduction(&predicted), expected, "{bars:?}");
+        }
+    }
+
+    /// Block means and the grid's coordinates: a block's centre is its grid point, and the
+    /// grids' sizes are the photo's over the factor.
+    #[test]
+    fn the_reduced_grid_is_the_photos_blocks() {
+        let (width, height, factor) = (23, 14, 4);
+        let image: Vec<f32> = (0..width * height)
+            .map(|i| ((i * 7919) % 251) as f32)
+            .collect();
+        let mut gradients = Gradients::default();
+        gradients.update(&image, width, height, factor);
+        assert_eq!(gradients.factor(), factor);
+        assert_eq!(
+            (gradients.fine.width, gradients.fine.height),
+            (width / factor, height / factor)
+        );
+        assert_eq!((gradients.coarse.width, gradients.coarse.height), (3, 2));
+        let mut reduced = Vec::new();
+        reduce(&image, width, height, factor, &mut reduced);
+        for (i, value) in reduced.iter().enumerate() {
+            let (bx, by) = (i % (width / factor), i / (width / factor));
+            let mut sum = 0.0;
+            for y in by * factor..(by + 1) * factor {
+                for x in bx * factor..(bx + 1) * factor {
+                    sum += image[y * width + x];
+                }
+            }
+            assert!((value - sum / 16.0).abs() < 1e-4, "block {bx}, {by}");
+        }
+        // Block (2, 1) covers pixels 8–11 and 4–7: its centre (9.5, 5.5) is its grid point.
+        let centre = Vector2::new(9.5, 5.5);
+        assert!((gradients.grid_point(centre) - Vector2::new(2.0, 1.0)).norm() < 1e-12);
+        let s = Station {
+            s: 0.3,
+            centre: Vector2::new(17.25, -3.5),
+            normal: Vector2::y(),
+            half_width: 6.0,
+        };
+        let back = gradients.from_grid(&gradients.to_grid(&s));
+        assert!((back.centre - s.centre).norm() < 1e-12 && (back.half_width - 6.0).abs() < 1e-12);
+        assert!((gradients.to_grid(&s).half_width - 1.5).abs() < 1e-12);
+    }
+
+    /// A leg's two wide bars (18 px half-width) predicted 10 px off and 10 % narrow, found by
+    /// the search on the photo reduced four times as at full resolution: each station within
+    /// one px of the true centre line either way, one step of the reduced search's last stage
+    /// (0.25 of its pixels); the widths within one of its width steps (5 %) of each other.
+    #[test]
+    fn the_reduced_search_finds_wide_bars_as_the_full_one() {
+        use legcal_model::Side::{Minus, Plus};
+        let (width, height) = (640, 480);
+        let slope: f64 = 0.2;
+        let (x0s, half_width): ([f64; 2], f64) = ([250.0, 330.0], 18.0);
+        let image = test_image(width, height, |x, y, i| {
+            let d = x - slope as f32 * y;
+            dark_bar(x0s[0] as f32, d, half_width as f32)
+                + dark_bar(x0s[1] as f32, d, half_width as f32)
+                + 6.0 * (0.05 * x + 0.03 * y).sin()
+                + ((i * 7919) % 13) as f32
+                - 6.0
+        });
+        let normal = Vector2::new(1.0, -slope).normalize();
+        let predicted: Vec<BarPrediction> = [Plus, Minus]
+            .into_iter()
+            .zip(x0s)
+            .map(|(side, x0)| {
+                let mut bar = bar_of_widths(side, &[]);
+                bar.stations = (0..80)
+                    .map(|k| {
+                        let y = 40.0 + 5.0 * k as f64;
+                        Station {
+                            s: k as f64,
+                            centre: Vector2::new(x0 + 10.0 + slope * y, y),
+                            normal,
+                            half_width: 0.9 * half_width,
+                        }
+                    })
+                    .collect();
+                bar
+            })
+            .collect();
+        assert_eq!(reduction(&predicted), 4);
+        let centre = Vector2::new(width as f64 / 2.0, height as f64 / 2.0);
+        let located_with = |factor: usize| {
+            let mut gradients = Gradients::default();
+            gradients.update(&image, width, height, factor);
+            locate(&gradients, &predicted, &SearchRange::default(), centre)
+        };
+        let (reduced, full) = (located_with(4), located_with(1));
+        for (b, x0) in x0s.iter().enumerate() {
+            assert_eq!(reduced[b].len(), 80);
+            for (r, f) in reduced[b].iter().zip(&full[b]) {
+                // Across the true centre line `x − slope·y = x0`, px.
+                let off = |s: &Station| (s.centre.x - slope * s.centre.y - x0) * normal.x;
+                assert!(
+                    off(r).abs() <= 1.0 && off(f).abs() <= 1.0,
+                    "bar {b} at y {:.0}: {:.2} px reduced, {:.2} px full",
+                    r.centre.y,
+                    off(r),
+                    off(f)
+                );
+                assert!(
+                    (r.half_width / f.half_width - 1.0).abs() <= 0.05,
+                    "bar {b}: half-widths {:.2} and {:.2} px",
+                    r.half_width,
+                    f.half_width
+                );
+            }
         }
     }
 

@@ -42,7 +42,11 @@ pub(crate) fn measure(
         });
     }
     let predicted = predict::predict(camera, prior, q)?;
-    workspace.gradients.update(pixels, w, h);
+    // The search on the photo reduced until its bars are as wide as it is set for; the
+    // profile fits on the photo itself.
+    workspace
+        .gradients
+        .update(pixels, w, h, search::reduction(&predicted));
     let centre = Vector2::new(camera.cx, camera.cy);
     let mut located = search::locate(&workspace.gradients, &predicted, range, centre);
     let photo = Photo {

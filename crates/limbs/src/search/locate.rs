@@ -97,8 +97,32 @@ impl<T> Best<T> {
 }
 
 /// The bars' stations moved to where the photo shows them, in the prediction's order: the
-/// whole photo's move for every bar, then each leg's, then each bar's own.
+/// whole photo's move for every bar, then each leg's, then each bar's own. The search runs on
+/// the gradients' grid (the photo reduced by [`Gradients::factor`]: the stations and the
+/// image centre taken there, the ranges and steps in its pixels) and its stations are given
+/// back in the photo's pixels.
 pub fn locate(
+    gradients: &Gradients,
+    predicted: &[BarPrediction],
+    range: &SearchRange,
+    image_centre: Vector2<f64>,
+) -> Vec<Vec<Station>> {
+    let on_grid: Vec<BarPrediction> = predicted
+        .iter()
+        .map(|b| BarPrediction {
+            stations: b.stations.iter().map(|s| gradients.to_grid(s)).collect(),
+            ..b.clone()
+        })
+        .collect();
+    let centre = gradients.grid_point(image_centre);
+    locate_on_grid(gradients, &on_grid, range, centre)
+        .iter()
+        .map(|stations| stations.iter().map(|s| gradients.from_grid(s)).collect())
+        .collect()
+}
+
+/// [`locate`] on the gradients' grid: `predicted` and `image_centre` in its pixels.
+fn locate_on_grid(
     gradients: &Gradients,
     predicted: &[BarPrediction],
     range: &SearchRange,
