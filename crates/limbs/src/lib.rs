@@ -114,7 +114,8 @@ pub struct PhotoMeasurement {
 }
 
 /// The buffers one photo's measurement works in, kept for the next photo (one per thread:
-/// rayon's `map_init`): the gradients' 27 MB per 1024×768 photo, which allocated anew take
+/// rayon's `map_init`): the gradients' 27 MB per 1024×768 grid (a larger photo is reduced to
+/// about that for the search: `search::reduction`), which allocated anew take
 /// their pages from the system one fault at a time.
 #[derive(Default)]
 pub struct Workspace {
