@@ -39,21 +39,25 @@ fn bar_lines(camera: &Camera, pairs: &[LimbPair]) -> Result<[LimbLine; 2], Optio
 
 /// Every bar's limb lines, in the prediction's order; a bar without them is `None`, and its
 /// reason, if any, goes to `missing` (leg, side, reason). `clear_counts[b]`: how many of bar
-/// `b`'s stations were clear of other legs.
+/// `b`'s stations were clear of other legs. A bar needs `MIN_STATIONS·reduction` fitted
+/// stations: [`MIN_STATIONS`] on the search's grid, the same length of bar at any resolution
+/// (the stations are a fixed number of the photo's pixels apart, `reduction` times as many per
+/// bar on a photo the search reduced `reduction` times).
 pub(super) fn limb_lines(
     camera: &Camera,
     predicted: &[BarPrediction],
     held: Vec<Result<HeldBar, String>>,
-    clear_counts: &[usize],
+    (clear_counts, reduction): (&[usize], usize),
     missing: &mut Vec<(Bar, String)>,
 ) -> Vec<Option<[LimbLine; 2]>> {
+    let min_stations = MIN_STATIONS * reduction.max(1);
     held.into_iter()
         .enumerate()
         .map(|(b, bar)| {
             let reason = |text: String| (Bar::new(predicted[b].leg, predicted[b].side), text);
             let result = match bar {
                 Err(text) => Err(Some(text)),
-                Ok(HeldBar { pairs, .. }) if pairs.len() < MIN_STATIONS => Err(Some(format!(
+                Ok(HeldBar { pairs, .. }) if pairs.len() < min_stations => Err(Some(format!(
                     "only {} stations fitted (of {} clear)",
                     pairs.len(),
                     clear_counts[b]

@@ -70,7 +70,13 @@ pub(crate) fn measure(
     let mut held = held::held_fits(&photo, &predicted, &located, &clears, &firsts);
     partner::partner_rounds(&photo, &predicted, &hides, &mut held);
     let clear_counts: Vec<usize> = clears.iter().map(Vec::len).collect();
-    let lines = lines::limb_lines(camera, &predicted, held, &clear_counts, &mut out.missing);
+    let lines = lines::limb_lines(
+        camera,
+        &predicted,
+        held,
+        (&clear_counts, workspace.gradients.factor()),
+        &mut out.missing,
+    );
     axes::axes(&predicted, &lines, prior, &mut out);
     Ok(out)
 }
