@@ -1,11 +1,16 @@
 //! Board corners in each photo.
 //!
-//! OpenCV's `findChessboardCorners` (adaptive threshold, normalised image), then `cornerSubPix`
-//! with a window sized to the photo's own corner spacing: the half-size is
-//! `clamp(round(WINDOW_FRACTION · s), 2, 15)` px with `s` the smallest distance between
+//! On a photo of at least [`HALF_SIZE_FIRST_PX`] px on its short side, first a search on the
+//! photo shrunk to half size: `findChessboardCornersSB`, then the classic
+//! `findChessboardCorners` (adaptive threshold, normalised image); otherwise, or where neither
+//! finds the board, the classic detector at full size. The corners found are refined at full
+//! size by `cornerSubPix` with a window sized to the photo's own corner spacing: the half-size
+//! is `clamp(round(WINDOW_FRACTION · s), 2, 15)` px with `s` the smallest distance between
 //! neighbouring corners, so that the window never reaches a neighbouring corner (a rotated board
-//! brings one within `s/√2` in the window's square norm). A fixed 11×11 half-window spoils close-spaced views.
-//! Where the classic detector fails, `findChessboardCornersSB` (sub-pixel by itself) is tried.
+//! brings one within `s/√2` in the window's square norm). A fixed 11×11 half-window spoils
+//! close-spaced views. Where all these fail, the exhaustive `findChessboardCornersSB` (sub-pixel
+//! by itself) is tried at full size. A search in a part of a photo ([`detect_in_region`]) that is
+//! not `exhaustive` uses the classic detector alone.
 //!
 //! Truncated JPEGs (no end-of-image marker) are refused before decoding: OpenCV decodes them
 //! into a partly grey image with only a warning.
@@ -16,6 +21,14 @@ use nalgebra::{Point3, Vector2};
 use opencv::core::{Mat, MatTraitConst, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::{calib3d, imgcodecs, imgproc};
 use rayon::prelude::*;
+
+/// [`Detection::detector`] of the classic detector (at half or full size) and `cornerSubPix`.
+pub const CLASSIC_DETECTOR: &str = "findChessboardCorners+cornerSubPix";
+/// [`Detection::detector`] of `findChessboardCornersSB` at half size and `cornerSubPix` at full
+/// size.
+pub const SB_AT_HALF_SIZE_DETECTOR: &str = "findChessboardCornersSB(half size)+cornerSubPix";
+/// [`Detection::detector`] of `findChessboardCornersSB` (exhaustive) at full size.
+pub const SB_DETECTOR: &str = "findChessboardCornersSB";
 
 /// Sub-pixel half-window as a fraction of the smallest corner spacing.
 pub const WINDOW_FRACTION: f64 = 0.35;
@@ -109,8 +122,8 @@ pub struct Detection {
     pub spacing_px: f64,
     /// Half-size of the sub-pixel window used, px (0 for the SB detector).
     pub window_half_px: i32,
-    /// Which detector found them: `findChessboardCorners+cornerSubPix`,
-    /// `findChessboardCornersSB` or `aruco::interpolateCornersCharuco+cornerSubPix`.
+    /// Which detector found them: [`CLASSIC_DETECTOR`], [`SB_AT_HALF_SIZE_DETECTOR`],
+    /// [`SB_DETECTOR`] or `aruco::interpolateCornersCharuco+cornerSubPix`.
     pub detector: &'static str,
 }
 
@@ -209,8 +222,9 @@ pub(crate) fn smallest_spacing(corners: &[Vector2<f64>], ids: &[usize], board: &
     smallest
 }
 
-/// The corners of `board` in the photo at `path`: `findChessboardCorners` and `cornerSubPix`,
-/// else `findChessboardCornersSB` (module documentation).
+/// The corners of `board` in the photo at `path`: `findChessboardCornersSB` at half size or
+/// `findChessboardCorners`, with `cornerSubPix`, else the exhaustive `findChessboardCornersSB`
+/// (module documentation).
 pub fn detect_one(path: &Path, board: &BoardSpec) -> DetectionOutcome {
     match detect_inner(path, board) {
         Ok(outcome) => outcome,
@@ -240,8 +254,9 @@ pub struct Region {
 }
 
 /// The corners of `board` within `region` of the photo at `path` (the corners in the whole
-/// photo's pixel coordinates): the classic detector, and `findChessboardCornersSB` where it
-/// fails if `exhaustive`. A region that leaves less than one pixel of the photo finds nothing.
+/// photo's pixel coordinates): the classic detector, and if `exhaustive`
+/// `findChessboardCornersSB` too (in the order of [`detect_in_grey`]). A region that leaves less
+/// than one pixel of the photo finds nothing.
 pub fn detect_in_region(
     path: &Path,
     board: &BoardSpec,
@@ -288,16 +303,15 @@ pub fn detect_in_region(
 }
 
 /// Photos (or parts) at least this many pixels on their short side are first searched at half
-/// size ([`classic_at_half_size`]).
+/// size ([`half_size`]).
 pub const HALF_SIZE_FIRST_PX: i32 = 700;
 
-/// The classic detector's corners on `grey` shrunk to half size (pixel areas averaged), in
-/// `grey`'s pixel coordinates, for `cornerSubPix` to refine there; `None` where `grey` is
-/// smaller than [`HALF_SIZE_FIRST_PX`] or the board is not found so. The classic detector
-/// tries dilations and quadrilateral groupings whose cost grows with the image and its noise:
-/// on noisy physically based renders of 1024×768 it took 1.2–1.5 s a board, at half size
-/// 0.1 s (as ROS's `camera_calibration` shrinks large images before the search).
-fn classic_at_half_size(grey: &Mat, pattern: Size) -> Result<Option<Vector<Point2f>>, String> {
+/// `grey` shrunk to half size (pixel areas averaged), or `None` where it is smaller than
+/// [`HALF_SIZE_FIRST_PX`] on its short side. Both detectors' searches cost more the larger and
+/// noisier the image: on noisy physically based renders of 1024×768 the classic detector took
+/// 1.2–1.5 s a board, at half size 0.1 s (as ROS's `camera_calibration` shrinks large images
+/// before the search); corners found at half size are refined at full size.
+fn half_size(grey: &Mat) -> Result<Option<Mat>, String> {
     if grey.cols().min(grey.rows()) < HALF_SIZE_FIRST_PX {
         return Ok(None);
     }
@@ -311,13 +325,43 @@ fn classic_at_half_size(grey: &Mat, pattern: Size) -> Result<Option<Vector<Point
         imgproc::INTER_AREA,
     )
     .map_err(|e| e.message)?;
-    // Pixel centres: half-size pixel i covers full-size pixels 2i and 2i + 1.
-    Ok(classic(&half, pattern)?.map(|corners| {
-        corners
-            .iter()
-            .map(|p| Point2f::new(2.0 * p.x + 0.5, 2.0 * p.y + 0.5))
-            .collect()
-    }))
+    Ok(Some(half))
+}
+
+/// Corners found on the [`half_size`] image in the full-size image's pixel coordinates: half-size
+/// pixel i covers full-size pixels 2i and 2i + 1, so its centre is at 2i + 0.5.
+fn from_half_size(corners: &Vector<Point2f>) -> Vector<Point2f> {
+    corners
+        .iter()
+        .map(|p| Point2f::new(2.0 * p.x + 0.5, 2.0 * p.y + 0.5))
+        .collect()
+}
+
+/// `findChessboardCornersSB`'s flags for the search at half size, tried in turn: exhaustive
+/// first, then on the normalised image (each finds boards the other misses: the exhaustive
+/// search missed 2 of the 13 boards of each Mitsuba set of `docs/benchmarks.md` and 1 of
+/// `calib-data/sample`'s 26, the normalised one found each of those). Without `CALIB_CB_ACCURACY`: `cornerSubPix` refines
+/// the corners at full size.
+const SB_AT_HALF_SIZE_FLAGS: [i32; 2] = [
+    calib3d::CALIB_CB_EXHAUSTIVE,
+    calib3d::CALIB_CB_NORMALIZE_IMAGE,
+];
+
+/// `findChessboardCornersSB` on the [`half_size`] image with [`SB_AT_HALF_SIZE_FLAGS`]: the
+/// corners where it finds the whole board, else `None`. Its cost hardly depends on the image's
+/// blur and noise: 0.04–0.1 s a board (up to 0.4 s where both flags fail) on the Mitsuba renders with
+/// a 2 px blur and three times the noise, where the classic detector took 0.04–2 s at half size
+/// and 2–53 s at full size.
+fn sb_at_half_size(half: &Mat, pattern: Size) -> Result<Option<Vector<Point2f>>, String> {
+    for flags in SB_AT_HALF_SIZE_FLAGS {
+        let mut corners: Vector<Point2f> = Vector::new();
+        let found = calib3d::find_chessboard_corners_sb(half, pattern, &mut corners, flags)
+            .map_err(|e| e.message)?;
+        if found {
+            return Ok(Some(corners));
+        }
+    }
+    Ok(None)
 }
 
 /// OpenCV's classic detector (adaptive threshold, normalised image) on `image`: the corners
@@ -357,9 +401,16 @@ pub(crate) fn refine_corners(
     .map_err(|e| e.message)
 }
 
-/// The board's corners in `grey` (a photo or part of one, `path` names it): the classic
-/// detector (at half size first, [`classic_at_half_size`]) with `cornerSubPix` at full size,
-/// then, if `exhaustive`, `findChessboardCornersSB`.
+/// The board's corners in `grey` (a photo or part of one, `path` names it), the first of these
+/// that finds the whole board:
+///
+/// 1. on a photo of at least [`HALF_SIZE_FIRST_PX`], at half size: `findChessboardCornersSB`
+///    if `exhaustive` ([`sb_at_half_size`]), then the classic detector;
+/// 2. the classic detector at full size;
+/// 3. if `exhaustive`, `findChessboardCornersSB` at full size (exhaustive, its own sub-pixel
+///    accuracy).
+///
+/// Corners from 1 or 2 are refined with `cornerSubPix` at full size.
 fn detect_in_grey(
     path: &Path,
     grey: &Mat,
@@ -371,17 +422,28 @@ fn detect_in_grey(
     }
     let size = (grey.cols() as u32, grey.rows() as u32);
     let pattern = Size::new(board.cols as i32, board.rows as i32);
-    let classic_corners = match classic_at_half_size(grey, pattern)? {
-        Some(corners) => Some(corners),
-        None => classic(grey, pattern)?,
-    };
+    let mut seeded: Option<(Vector<Point2f>, &'static str)> = None;
+    if let Some(half) = half_size(grey)? {
+        if exhaustive {
+            seeded = sb_at_half_size(&half, pattern)?
+                .map(|c| (from_half_size(&c), SB_AT_HALF_SIZE_DETECTOR));
+        }
+        if seeded.is_none() {
+            seeded = classic(&half, pattern)?.map(|c| (from_half_size(&c), CLASSIC_DETECTOR));
+        }
+    }
+    if seeded.is_none() {
+        seeded = classic(grey, pattern)?.map(|c| (c, CLASSIC_DETECTOR));
+    }
     let to_vectors = |c: &Vector<Point2f>| -> Vec<Vector2<f64>> {
         c.iter()
             .map(|p| Vector2::new(p.x as f64, p.y as f64))
             .collect()
     };
     let all_ids: Vec<usize> = (0..board.corner_count()).collect();
-    if let Some(mut found_corners) = classic_corners.filter(|c| c.len() == board.corner_count()) {
+    if let Some((mut found_corners, detector)) =
+        seeded.filter(|(c, _)| c.len() == board.corner_count())
+    {
         let spacing_px = smallest_spacing(&to_vectors(&found_corners), &all_ids, board);
         let half = ((WINDOW_FRACTION * spacing_px).round() as i32)
             .clamp(MIN_WINDOW_HALF_PX, MAX_WINDOW_HALF_PX);
@@ -393,7 +455,7 @@ fn detect_in_grey(
             ids: all_ids,
             spacing_px,
             window_half_px: half,
-            detector: "findChessboardCorners+cornerSubPix",
+            detector,
         }));
     }
     if !exhaustive {
@@ -419,7 +481,7 @@ fn detect_in_grey(
             corners,
             ids: all_ids,
             window_half_px: 0,
-            detector: "findChessboardCornersSB",
+            detector: SB_DETECTOR,
         }));
     }
     Ok(DetectionOutcome::NotFound {
