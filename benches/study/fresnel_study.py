@@ -7,6 +7,8 @@ import json, sys, os, math
 import numpy as np, cv2
 from scipy.optimize import least_squares
 
+from stations import strip
+
 set_dir, stations_file = sys.argv[1], sys.argv[2]
 nmax = int(sys.argv[3]) if len(sys.argv) > 3 else 600
 shift = float(os.environ.get('SHIFT', '0'))
@@ -21,7 +23,6 @@ SIN, COS = np.sin(phi), np.cos(phi)
 st = json.load(open(stations_file))
 rng = np.random.default_rng(1)
 idx = rng.permutation(len(st))[:nmax]
-imgs = {}
 
 
 def norm_cdf(z):
@@ -60,24 +61,10 @@ def fit(s, I, c0, w0):
 rows = []
 for n, i in enumerate(idx):
     s0 = st[i]
-    if s0['image'] not in imgs:
-        img = cv2.imread(f"{set_dir}/{s0['image']}", cv2.IMREAD_UNCHANGED)
-        if img.ndim == 3:
-            img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        imgs[s0['image']] = img.astype(float)
-    img = imgs[s0['image']]
-    p1, nrm, d = np.array(s0['p1']), np.array(s0['normal']), s0['d']
-    tang = np.array([nrm[1], -nrm[0]])
-    ctr = p1 + 0.5 * d * nrm
-    r = int(d / 2 + 9)
-    xs, ys = np.meshgrid(np.arange(int(ctr[0]) - r, int(ctr[0]) + r + 1),
-                         np.arange(int(ctr[1]) - r, int(ctr[1]) + r + 1))
-    q = np.stack([xs.ravel(), ys.ravel()], 1).astype(float)
-    rel = q - p1
-    s = rel @ nrm
-    along = rel @ tang
+    s, along, vals, d = strip(set_dir, s0)
+    nrm = np.array(s0['normal'])
     m = (np.abs(along) <= 1.5) & (s > -MARGIN) & (s < d + MARGIN)
-    vals = img[q[m][:, 1].astype(int), q[m][:, 0].astype(int)]
+    vals = vals[m]
     x, rms = fit(s[m], vals, d / 2 + shift, d / 2)
     c, w = x[0], x[1]
     rows.append((s0['image'], s0['bar'], c - d / 2, w - d / 2, x[2], x[3], rms, x[4] if len(x) > 4 else F0))

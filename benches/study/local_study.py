@@ -5,6 +5,8 @@ import json, sys, os, math
 import numpy as np, cv2
 from scipy.optimize import least_squares
 
+from stations import strip
+
 set_dir, stations_file = sys.argv[1], sys.argv[2]
 nmax = int(sys.argv[3]) if len(sys.argv) > 3 else 800
 shift = float(os.environ.get('SHIFT', '0'))
@@ -15,7 +17,6 @@ GRID = 0.02
 st = json.load(open(stations_file))
 rng = np.random.default_rng(1)
 idx = rng.permutation(len(st))[:nmax]
-imgs = {}
 
 
 def design_limb(s, e, sig, terms):
@@ -57,23 +58,8 @@ def fit_limb(s, I, e0, terms, sig0=0.8):
 rows = []
 for n, i in enumerate(idx):
     s0 = st[i]
-    if s0['image'] not in imgs:
-        img = cv2.imread(f"{set_dir}/{s0['image']}", cv2.IMREAD_UNCHANGED)
-        if img.ndim == 3:
-            img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        imgs[s0['image']] = img.astype(float)
-    img = imgs[s0['image']]
-    p1, nrm, d = np.array(s0['p1']), np.array(s0['normal']), s0['d']
-    tang = np.array([nrm[1], -nrm[0]])
-    ctr = p1 + 0.5 * d * nrm
-    r = int(d / 2 + 9)
-    xs, ys = np.meshgrid(np.arange(int(ctr[0]) - r, int(ctr[0]) + r + 1),
-                         np.arange(int(ctr[1]) - r, int(ctr[1]) + r + 1))
-    q = np.stack([xs.ravel(), ys.ravel()], 1).astype(float)
-    rel = q - p1
-    s = rel @ nrm
-    along = rel @ tang
-    vals = img[q[:, 1].astype(int), q[:, 0].astype(int)]
+    s, along, vals, d = strip(set_dir, s0)
+    nrm = np.array(s0['normal'])
     win_in = min(WIN_IN, 0.5 * d)
     # limb 1 at s = 0, inside towards +s
     m1 = (np.abs(along) <= 1.5) & (s > -WIN_OUT) & (s < win_in)
