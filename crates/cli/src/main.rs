@@ -165,7 +165,34 @@ fn parse_or_exit() -> Cli {
     }
 }
 
+/// OpenBLAS, which Debian's OpenCV reaches through LAPACK (the SVDs of `calibrateCamera`),
+/// reads its thread count when it is loaded, before `main`: where `OPENBLAS_NUM_THREADS` is not
+/// set, the program starts itself again with it at 1. OpenBLAS's workers wait for work by
+/// spinning on `sched_yield`; beside four busy processes on 2 cores they took `legcal camera`
+/// on the sample from 4 s to 110 s of wall time at 3–5 s of CPU (10 s with one thread). legcal
+/// runs its photos in parallel itself. Where the program cannot start itself again, it goes on
+/// as it is.
+fn one_blas_thread() {
+    use std::os::unix::process::CommandExt;
+    const VAR: &str = "OPENBLAS_NUM_THREADS";
+    if std::env::var_os(VAR).is_some() {
+        return;
+    }
+    let Ok(exe) = std::env::current_exe() else {
+        return;
+    };
+    let mut args = std::env::args_os();
+    let arg0 = args.next().unwrap_or_else(|| exe.clone().into_os_string());
+    // `exec` returns only when it fails.
+    let _ = std::process::Command::new(&exe)
+        .arg0(arg0)
+        .args(args)
+        .env(VAR, "1")
+        .exec();
+}
+
 fn main() -> ExitCode {
+    one_blas_thread();
     let cli = parse_or_exit();
     signals::exit_cleanly_on_signals();
     let ui = Ui::of(&cli.ui);
