@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use legcal_dataset::output::{check_writable, write_file};
+use legcal_dataset::output::{check_writable, name_without_extension, write_file};
 use legcal_dataset::plan_config::PlanConfig;
 use legcal_dataset::{legs_csv, CameraFile, I4Config, ToolStamp};
 use legcal_model::PARAM_NAMES;
@@ -133,15 +133,7 @@ fn setup_of(args: &Args) -> Result<(Setup, PathBuf)> {
 /// The page beside the plan: `.csv` replaced by `.html`, any other name given `.html` (a dot
 /// inside the name, `plan.v2`, is not an extension to replace).
 fn page_beside(plan: &Path) -> PathBuf {
-    let name = plan
-        .file_name()
-        .map_or_else(|| "plan".to_string(), |s| s.to_string_lossy().into_owned());
-    let stem = match name.len().checked_sub(4) {
-        Some(cut) if name.is_char_boundary(cut) && name[cut..].eq_ignore_ascii_case(".csv") => {
-            &name[..cut]
-        }
-        _ => &name,
-    };
+    let stem = name_without_extension(plan, ".csv").unwrap_or_else(|| "plan".to_string());
     plan.with_file_name(format!("{stem}.html"))
 }
 

@@ -13,6 +13,20 @@ pub enum Overwrite {
     Allow,
 }
 
+/// The file name of `path` with `extension` (such as `.json`, any case) taken off its end, and
+/// only that: a dot inside the name is not an extension (`cam-blur1.3` stays whole, where
+/// `Path::file_stem` would give `cam-blur1`); `None` for a path without a file name. The name
+/// of a file written beside another under the same stem.
+pub fn name_without_extension(path: &Path, extension: &str) -> Option<String> {
+    let name = path.file_name()?.to_string_lossy().into_owned();
+    Some(match name.len().checked_sub(extension.len()) {
+        Some(cut) if name.is_char_boundary(cut) && name[cut..].eq_ignore_ascii_case(extension) => {
+            name[..cut].to_string()
+        }
+        _ => name,
+    })
+}
+
 /// Fails with [`DatasetError::WouldOverwrite`] when `path` exists and overwriting is refused.
 /// Call it for every output before the long work starts.
 pub fn check_writable(path: &Path, overwrite: Overwrite) -> Result<(), DatasetError> {

@@ -142,21 +142,9 @@ pub fn load(path: &Path) -> Result<(CameraFile, CameraFormat), DatasetError> {
 /// Only a `.json` ending is taken off the name: `cam-blur1.3` gives `cam-blur1.3.yml`, not
 /// `cam-blur1.yml` (a dot inside a name is not an extension to replace).
 pub fn companions(camera_json: &Path) -> [(PathBuf, CameraFormat); 3] {
-    let name = camera_json.file_name().map_or_else(
-        || "camera".to_string(),
-        |s| s.to_string_lossy().into_owned(),
-    );
-    let stem = match name.len().checked_sub(5) {
-        Some(cut) if name.is_char_boundary(cut) && name[cut..].eq_ignore_ascii_case(".json") => {
-            name[..cut].to_string()
-        }
-        _ => name,
-    };
-    let stem = if stem.is_empty() {
-        "camera".to_string()
-    } else {
-        stem
-    };
+    let stem = crate::output::name_without_extension(camera_json, ".json")
+        .filter(|stem| !stem.is_empty())
+        .unwrap_or_else(|| "camera".to_string());
     let beside = |name: String| camera_json.with_file_name(name);
     [
         (beside(format!("{stem}.yml")), CameraFormat::OpenCvYaml),

@@ -47,7 +47,8 @@ pub(super) fn limb_lines(
     camera: &Camera,
     predicted: &[BarPrediction],
     held: Vec<Result<HeldBar, String>>,
-    (clear_counts, reduction): (&[usize], usize),
+    clear_counts: &[usize],
+    reduction: usize,
     missing: &mut Vec<(Bar, String)>,
 ) -> Vec<Option<[LimbLine; 2]>> {
     let min_stations = MIN_STATIONS * reduction.max(1);

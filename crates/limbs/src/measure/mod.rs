@@ -74,7 +74,8 @@ pub(crate) fn measure(
         camera,
         &predicted,
         held,
-        (&clear_counts, workspace.gradients.factor()),
+        &clear_counts,
+        workspace.gradients.factor(),
         &mut out.missing,
     );
     axes::axes(&predicted, &lines, prior, &mut out);
