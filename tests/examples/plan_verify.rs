@@ -29,7 +29,7 @@ use legcal_dataset::plan_config::PlanConfig;
 use legcal_dataset::{isometry_of, legs_csv, AxesFile, CameraFile, I4Config, TruthFile};
 use legcal_model::PARAM_NAMES;
 use legcal_pipeline::record::RunParamsFile;
-use legcal_plan::{check, Setup};
+use legcal_plan::{check, tolerance_range, Setup};
 use legcal_refine::{photo_information, refine, Intrinsics, Options, Start};
 use legcal_tests::errors;
 use nalgebra::{DMatrix, DVector};
@@ -417,6 +417,25 @@ fn main() {
             );
         }
         worst_lines.push((name, at_prior.std, at_truth.std));
+        if setup.ranges.has_tolerance() {
+            let mut s = setup.clone();
+            s.edge_noise_px = sigma;
+            let range = tolerance_range(&s, &rows).unwrap();
+            println!(
+                "over [plan] prior_tolerance ({} mechanisms): | param | min | max | RMS / min | RMS / max |",
+                range.evaluated
+            );
+            for i in 0..7 {
+                println!(
+                    "| {} | {:.4} | {:.4} | {:.2} | {:.2} |",
+                    PARAM_NAMES[i],
+                    range.min[i] * 1e3,
+                    range.max[i] * 1e3,
+                    rms[i] / range.min[i],
+                    rms[i] / range.max[i]
+                );
+            }
+        }
     }
     let z: [f64; 7] = std::array::from_fn(|i| {
         (errs

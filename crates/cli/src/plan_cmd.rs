@@ -6,10 +6,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use legcal_dataset::output::{check_writable, name_without_extension, write_file};
 use legcal_dataset::plan_config::PlanConfig;
-use legcal_dataset::{legs_csv, CameraFile, I4Config, ToolStamp};
+use legcal_dataset::{legs_csv, CameraFile, I4Config, LegRow, ToolStamp};
 use legcal_model::PARAM_NAMES;
 use legcal_plan::html::{page, Page};
-use legcal_plan::{check, nominal_camera, plan, std_table_mm, PlanOptions, Setup};
+use legcal_plan::{
+    check, nominal_camera, plan, std_table_mm, tolerance_range, PlanOptions, Setup, ToleranceRange,
+};
 
 use crate::{overwrite_of, Outcome, Ui};
 
@@ -130,6 +132,28 @@ fn setup_of(args: &Args) -> Result<(Setup, PathBuf)> {
     Ok((setup, folder))
 }
 
+/// The std's range over `[plan] prior_tolerance` when it gives one, with what it is printed.
+fn range_over_tolerance(setup: &Setup, rows: &[LegRow]) -> Result<Option<ToleranceRange>> {
+    if !setup.ranges.has_tolerance() {
+        println!("(no [plan] prior_tolerance: the std is predicted at the prior only)");
+        return Ok(None);
+    }
+    let range = tolerance_range(setup, rows)?;
+    println!(
+        "the std at the prior, and its range over {} mechanisms within [plan] prior_tolerance{}:",
+        range.evaluated,
+        if range.failed > 0 {
+            format!(
+                " ({} left out: the photos could not be predicted there)",
+                range.failed
+            )
+        } else {
+            String::new()
+        }
+    );
+    Ok(Some(range))
+}
+
 /// The page beside the plan: `.csv` replaced by `.html`, any other name given `.html` (a dot
 /// inside the name, `plan.v2`, is not an extension to replace).
 fn page_beside(plan: &Path) -> PathBuf {
@@ -161,10 +185,12 @@ pub fn run(args: &Args, _ui: &Ui) -> Result<Outcome> {
             checked.unusable.len(),
             setup.edge_noise_px
         );
-        println!(
-            "{}",
-            std_table_mm(&[("std", checked.prediction.diagnostics.std)])
-        );
+        let range = range_over_tolerance(&setup, &rows)?;
+        let mut columns = vec![("std", checked.prediction.diagnostics.std)];
+        if let Some(range) = &range {
+            columns.extend([("tolerance min", range.min), ("tolerance max", range.max)]);
+        }
+        println!("{}", std_table_mm(&columns));
         let mut notes: Vec<String> = checked
             .unusable
             .iter()
@@ -189,6 +215,7 @@ pub fn run(args: &Args, _ui: &Ui) -> Result<Outcome> {
             rows: &rows,
             notes: &notes,
             edge_noise_px: setup.edge_noise_px,
+            tolerance: range.as_ref(),
         });
         write_file(&html_path, &text, overwrite)?;
         println!("written: {}", html_path.display());
@@ -221,7 +248,11 @@ pub fn run(args: &Args, _ui: &Ui) -> Result<Outcome> {
         planned.swaps,
         setup.edge_noise_px
     );
+    let range = range_over_tolerance(&setup, &planned.rows)?;
     let mut columns = vec![("plan", std)];
+    if let Some(range) = &range {
+        columns.extend([("tolerance min", range.min), ("tolerance max", range.max)]);
+    }
     if let Some((_, other)) = &compare {
         columns.push(("dataset's own", *other));
     }
@@ -255,6 +286,7 @@ pub fn run(args: &Args, _ui: &Ui) -> Result<Outcome> {
         rows: &planned.rows,
         notes: &notes,
         edge_noise_px: setup.edge_noise_px,
+        tolerance: range.as_ref(),
     });
     write_file(&html_path, &text, overwrite)?;
     println!("written: {}, {}", args.out.display(), html_path.display());

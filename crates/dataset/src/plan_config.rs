@@ -2,7 +2,10 @@
 //! ranges the robot may be moved through and the camera's image size and focal length
 //! (`docs/dataset.md`, `docs/plan.md`). The calibration itself never reads it.
 
+use std::collections::BTreeMap;
 use std::path::Path;
+
+use legcal_model::PARAM_NAMES;
 
 use serde::{Deserialize, Serialize};
 
@@ -36,6 +39,12 @@ pub struct PlanConfig {
     /// [`DEFAULT_PRINCIPAL_STD_PX`]).
     #[serde(default = "default_principal_std_px")]
     pub principal_std_px: f64,
+    /// `prior_tolerance`: how far each true parameter may be from the prior, m (a table of
+    /// half-widths by parameter name; a parameter not named has none). `legcal plan` then
+    /// gives the predicted std's range over mechanisms within it beside the prediction at the
+    /// prior. In the order of `legcal_model::PARAM_NAMES`.
+    #[serde(default)]
+    pub prior_tolerance: Option<[f64; 7]>,
 }
 
 /// The focal length's relative std a board calibration of 20–30 photos leaves (0.05 %,
@@ -50,6 +59,27 @@ fn default_focal_rel_std() -> f64 {
 
 fn default_principal_std_px() -> f64 {
     DEFAULT_PRINCIPAL_STD_PX
+}
+
+/// `prior_tolerance`'s table as an array in the order of [`PARAM_NAMES`]: every name one of
+/// them, every value finite and non-negative.
+fn tolerance_of(table: &BTreeMap<String, f64>) -> Result<[f64; 7], String> {
+    let mut tolerance = [0.0; 7];
+    for (name, &value) in table {
+        let Some(i) = PARAM_NAMES.iter().position(|p| p == name) else {
+            return Err(format!(
+                "[plan] prior_tolerance names `{name}`, which is not a parameter (they are {})",
+                PARAM_NAMES.join(", ")
+            ));
+        };
+        if !(value >= 0.0 && value.is_finite()) {
+            return Err(format!(
+                "[plan] prior_tolerance {name} = {value} must be a non-negative length in metres"
+            ));
+        }
+        tolerance[i] = value;
+    }
+    Ok(tolerance)
 }
 
 /// What a `[plan]` section looks like, for the message when keys are missing.
@@ -80,6 +110,7 @@ struct RawPlan {
     focal_px: Option<f64>,
     focal_rel_std: Option<f64>,
     principal_std_px: Option<f64>,
+    prior_tolerance: Option<BTreeMap<String, f64>>,
 }
 
 impl PlanConfig {
@@ -125,6 +156,10 @@ impl PlanConfig {
                 missing.join(", ")
             )));
         };
+        let prior_tolerance = match raw.prior_tolerance {
+            None => None,
+            Some(table) => Some(tolerance_of(&table).map_err(invalid)?),
+        };
         let config = PlanConfig {
             actuator_range,
             c_a_x,
@@ -135,9 +170,16 @@ impl PlanConfig {
             focal_px: raw.focal_px,
             focal_rel_std: raw.focal_rel_std.unwrap_or(DEFAULT_FOCAL_REL_STD),
             principal_std_px: raw.principal_std_px.unwrap_or(DEFAULT_PRINCIPAL_STD_PX),
+            prior_tolerance,
         };
         config.validate().map_err(invalid)?;
         Ok(config)
+    }
+
+    /// `true` when [`PlanConfig::prior_tolerance`] gives some parameter a non-zero tolerance.
+    pub fn has_tolerance(&self) -> bool {
+        self.prior_tolerance
+            .is_some_and(|t| t.iter().any(|&v| v > 0.0))
     }
 
     fn validate(&self) -> Result<(), String> {
@@ -222,5 +264,25 @@ mod tests {
         let text = PLAN_EXAMPLE.replace("c_a_y = [0.12, 0.56]", "c_a_y = [0.56, 0.12]");
         let error = load(&text).unwrap_err().to_string();
         assert!(error.contains("c_a_y"), "{error}");
+    }
+
+    #[test]
+    fn the_prior_tolerance_is_read_by_name_and_checked() {
+        let config = load(PLAN_EXAMPLE).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(config.prior_tolerance, None);
+        assert!(!config.has_tolerance());
+        let text = format!("{PLAN_EXAMPLE}\nprior_tolerance = {{ L = 0.03, H = 0.005 }}\n");
+        let config = load(&text).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(
+            config.prior_tolerance,
+            Some([0.005, 0.0, 0.0, 0.0, 0.0, 0.0, 0.03])
+        );
+        assert!(config.has_tolerance());
+        let text = format!("{PLAN_EXAMPLE}\nprior_tolerance = {{ Q04 = 0.1 }}\n");
+        let error = load(&text).unwrap_err().to_string();
+        assert!(error.contains("`Q04`") && error.contains("q04"), "{error}");
+        let text = format!("{PLAN_EXAMPLE}\nprior_tolerance = {{ S = -0.01 }}\n");
+        let error = load(&text).unwrap_err().to_string();
+        assert!(error.contains("prior_tolerance S = -0.01"), "{error}");
     }
 }

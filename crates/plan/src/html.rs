@@ -6,7 +6,7 @@ use std::fmt::Write;
 use legcal_dataset::LegRow;
 use legcal_model::PARAM_NAMES;
 
-use crate::Prediction;
+use crate::{Prediction, ToleranceRange};
 
 /// What the page shows besides the prediction.
 pub struct Page<'a> {
@@ -24,6 +24,8 @@ pub struct Page<'a> {
     pub notes: &'a [String],
     /// Edge-point noise of the prediction, px.
     pub edge_noise_px: f64,
+    /// The std's range over mechanisms within `[plan] prior_tolerance`, when it is given.
+    pub tolerance: Option<&'a ToleranceRange>,
 }
 
 const COLOURS: [&str; 7] = [
@@ -56,6 +58,9 @@ pub fn page(page: &Page) -> String {
     if let Some((name, _)) = page.compare {
         let _ = write!(html, "<th>{}</th><th>ratio</th>", escape(name));
     }
+    if page.tolerance.is_some() {
+        html.push_str("<th>within prior_tolerance</th>");
+    }
     html.push_str("<th>the six others known</th><th>intrinsics held</th></tr>");
     for i in 0..7 {
         let _ = write!(
@@ -72,6 +77,14 @@ pub fn page(page: &Page) -> String {
                 d.std[i] / other[i]
             );
         }
+        if let Some(range) = page.tolerance {
+            let _ = write!(
+                html,
+                "<td>{:.4}–{:.4}</td>",
+                range.min[i] * 1e3,
+                range.max[i] * 1e3
+            );
+        }
         let _ = write!(
             html,
             "<td>{:.4}</td><td>{:.4}</td></tr>",
@@ -80,6 +93,29 @@ pub fn page(page: &Page) -> String {
         );
     }
     html.push_str("</table>");
+    match page.tolerance {
+        Some(range) => {
+            let _ = write!(
+                html,
+                "<p>The std is predicted at the prior. The same photos (the same encoder readings) \
+                 of a mechanism whose parameters are elsewhere within <code>prior_tolerance</code> \
+                 ({}) show the plate elsewhere: the column gives the smallest and largest std over \
+                 the {} corners of that box and the prior{}.</p>",
+                tolerance_in_words(&range.tolerance),
+                range.evaluated - 1 - range.failed.min(range.evaluated - 1),
+                if range.failed > 0 {
+                    format!(" ({} mechanisms left out: the photos could not be predicted there)", range.failed)
+                } else {
+                    String::new()
+                }
+            );
+        }
+        None => html.push_str(
+            "<p>The std is predicted at the prior; how far the true parameters may be from it is \
+             not given (<code>[plan] prior_tolerance</code>), so nothing says how much it changes \
+             on the robot.</p>",
+        ),
+    }
     html.push_str("<h2>Standard deviation against the number of photos</h2>");
     html.push_str(&curve_svg(&p.curve));
     html.push_str("<h2>Which parameters are weak, and why</h2>");
@@ -129,6 +165,15 @@ pub fn page(page: &Page) -> String {
     }
     html.push_str("</body></html>\n");
     html
+}
+
+/// `H ± 5 mm, L ± 30 mm`: the parameters with a tolerance.
+fn tolerance_in_words(tolerance: &[f64; 7]) -> String {
+    let named: Vec<String> = (0..7)
+        .filter(|&i| tolerance[i] > 0.0)
+        .map(|i| format!("{} ± {} mm", PARAM_NAMES[i], tolerance[i] * 1e3))
+        .collect();
+    named.join(", ")
 }
 
 /// Log-scale std (mm) against photos, one line per parameter.

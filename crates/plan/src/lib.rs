@@ -140,6 +140,9 @@ pub enum PlanError {
     /// The camera cannot be built.
     #[error("the camera: {0}")]
     Camera(String),
+    /// The prediction over the prior's tolerance cannot be made.
+    #[error("{0}")]
+    Tolerance(String),
 }
 
 fn reasons_text(reasons: &[(String, usize)]) -> String {
@@ -407,8 +410,10 @@ pub struct Check {
     pub least_useful: Vec<(String, [f64; 7])>,
 }
 
-/// Predicts the bound of the photos `rows` (and the photos that add least).
-pub fn check(setup: &Setup, rows: &[LegRow], weights: &[f64; 7]) -> Result<Check, PlanError> {
+/// What the photos `rows` show at the setup's parameters: the photos whose plate the
+/// parameters place (with the bars they show), and the rows a plan would not have chosen, with
+/// why.
+fn photos_of(setup: &Setup, rows: &[LegRow]) -> (Vec<Photo>, Vec<(String, Rejection)>) {
     let mut photos = Vec::new();
     let mut unusable = Vec::new();
     for row in rows {
@@ -422,6 +427,12 @@ pub fn check(setup: &Setup, rows: &[LegRow], weights: &[f64; 7]) -> Result<Check
             Err(why) => unusable.push((row.image.clone(), why)),
         }
     }
+    (photos, unusable)
+}
+
+/// Predicts the bound of the photos `rows` (and the photos that add least).
+pub fn check(setup: &Setup, rows: &[LegRow], weights: &[f64; 7]) -> Result<Check, PlanError> {
+    let (photos, unusable) = photos_of(setup, rows);
     let information = information(setup, &photos)?;
     let all: Vec<usize> = (0..photos.len()).collect();
     let evaluator = select::Evaluator::new(&information.photos, &information.prior, *weights);
@@ -446,6 +457,77 @@ pub fn check(setup: &Setup, rows: &[LegRow], weights: &[f64; 7]) -> Result<Check
             .map(|(c, std)| (photos[c].image.clone(), std))
             .collect(),
     })
+}
+
+/// The predicted std of a set of photos over mechanisms within the prior's tolerance.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ToleranceRange {
+    /// The half-widths, m (`[plan] prior_tolerance`).
+    pub tolerance: [f64; 7],
+    /// The smallest and largest std of each parameter over the mechanisms evaluated, m.
+    pub min: [f64; 7],
+    /// See `min`.
+    pub max: [f64; 7],
+    /// Mechanisms evaluated (the box's corners and the prior).
+    pub evaluated: usize,
+    /// Mechanisms at which the photos could not be predicted (a plate not placed, a bound
+    /// that does not exist); left out of `min` and `max`.
+    pub failed: usize,
+}
+
+/// The std of the photos `rows` (`legs.csv` rows: encoder readings, which a mechanism other
+/// than the prior turns into other poses) at the prior and at every corner of the box
+/// `prior ± tolerance` (2ᵏ corners for k parameters with a tolerance). The bound depends on
+/// where the plate truly goes: on the sample's mechanism the prior's `L` 2 cm short and `q04`
+/// 8 cm off put `L`'s bound 23 % below its value at the truth. A smooth function's extremes
+/// over a box are mostly at its corners; between them it is not searched.
+pub fn tolerance_range(setup: &Setup, rows: &[LegRow]) -> Result<ToleranceRange, PlanError> {
+    let tolerance = setup.ranges.prior_tolerance.unwrap_or([0.0; 7]);
+    let varied: Vec<usize> = (0..7).filter(|&i| tolerance[i] > 0.0).collect();
+    let prior = setup.params.to_array();
+    let mut range = ToleranceRange {
+        tolerance,
+        min: [f64::INFINITY; 7],
+        max: [0.0; 7],
+        evaluated: 0,
+        failed: 0,
+    };
+    // Corner `k` takes `+tolerance` on the parameters whose bit is set; the last is the prior.
+    let corners = if varied.is_empty() {
+        0
+    } else {
+        1usize << varied.len()
+    };
+    for k in 0..=corners {
+        let mut params = prior;
+        if k < corners {
+            for (bit, &i) in varied.iter().enumerate() {
+                params[i] += if (k >> bit) & 1 == 1 { 1.0 } else { -1.0 } * tolerance[i];
+            }
+        }
+        let mut at = setup.clone();
+        at.params = Params::from_array(params);
+        range.evaluated += 1;
+        let (photos, _) = photos_of(&at, rows);
+        let all: Vec<usize> = (0..photos.len()).collect();
+        let std = information(&at, &photos).and_then(|info| Ok(info.covariance(&all)?));
+        let Ok(covariance) = std else {
+            range.failed += 1;
+            continue;
+        };
+        for i in 0..7 {
+            let s = covariance[(i, i)].max(0.0).sqrt();
+            range.min[i] = range.min[i].min(s);
+            range.max[i] = range.max[i].max(s);
+        }
+    }
+    if range.failed == range.evaluated {
+        return Err(PlanError::Tolerance(format!(
+            "none of the {} mechanisms within [plan] prior_tolerance of the prior gives a bound for these photos",
+            range.evaluated
+        )));
+    }
+    Ok(range)
 }
 
 /// The seven parameters' names and a std table in mm (for the command line).

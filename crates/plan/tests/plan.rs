@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use legcal_dataset::plan_config::PlanConfig;
 use legcal_dataset::{legs_csv, I4Config};
-use legcal_plan::{check, nominal_camera, plan, PlanError, PlanOptions, Setup};
+use legcal_plan::{check, nominal_camera, plan, tolerance_range, PlanError, PlanOptions, Setup};
 
 /// The 30-photo plan's predicted worst std at most this fraction of the sample layout's (the
 /// full pool of `legcal plan` gives 0.55 for 40 photos; this pool is 6× smaller).
@@ -165,4 +165,58 @@ fn the_prediction_at_an_edge_noise_is_the_refinements_bound_at_that_noise() {
         );
         assert!(at_tenth[i] * RENDER_NOISE_PX / 0.1 <= predicted[i] * (1.0 + 1e-9));
     }
+}
+
+#[test]
+fn the_range_over_the_priors_tolerance_holds_the_bound_at_its_corners() {
+    let mut setup = setup();
+    let rows: Vec<_> = legs_csv::load(&sample().join("legs.csv"))
+        .unwrap()
+        .into_iter()
+        .take(24)
+        .collect();
+    let at_prior = check(&setup, &rows, &[1.0; 7])
+        .unwrap()
+        .prediction
+        .diagnostics
+        .std;
+    // Without a tolerance: the prior alone.
+    setup.ranges.prior_tolerance = None;
+    let range = tolerance_range(&setup, &rows).unwrap();
+    assert_eq!((range.evaluated, range.failed), (1, 0));
+    for (i, s) in at_prior.iter().enumerate() {
+        assert!((range.min[i] / s - 1.0).abs() < 1e-9);
+        assert!((range.max[i] / s - 1.0).abs() < 1e-9);
+    }
+    // L ± 2 cm, q04 ± 8 cm (how far the sample's prior is from its truth): four corners and
+    // the prior, each corner's bound inside the range, and L's moving by more than 10 %.
+    setup.ranges.prior_tolerance = Some([0.0, 0.0, 0.0, 0.08, 0.0, 0.0, 0.02]);
+    let range = tolerance_range(&setup, &rows).unwrap();
+    assert_eq!((range.evaluated, range.failed), (5, 0));
+    let mut corner = setup.clone();
+    let mut p = setup.params.to_array();
+    p[3] -= 0.08;
+    p[6] += 0.02;
+    corner.params = legcal_model::Params::from_array(p);
+    let at_corner = check(&corner, &rows, &[1.0; 7])
+        .unwrap()
+        .prediction
+        .diagnostics
+        .std;
+    for i in 0..7 {
+        for s in [at_prior[i], at_corner[i]] {
+            assert!(
+                range.min[i] <= s * (1.0 + 1e-9) && s <= range.max[i] * (1.0 + 1e-9),
+                "{i}: {s:e} outside {:e}–{:e}",
+                range.min[i],
+                range.max[i]
+            );
+        }
+    }
+    assert!(
+        range.max[6] > 1.1 * range.min[6],
+        "L {:e}–{:e}",
+        range.min[6],
+        range.max[6]
+    );
 }
