@@ -5,10 +5,10 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
 
 use legcal_model::{Params, PARAM_NAMES};
-use legcal_refine::{refine, Intrinsics, Options, Start, Widths};
+use legcal_refine::{refine, refine_staged, Intrinsics, Options, Start, Widths};
 use legcal_synth::{generate, AxisNoise, Scenario};
 use legcal_tests::{errors, with_limb_lines, LimbSynthesis};
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::{Isometry3, Vector2, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -393,5 +393,70 @@ fn centre_lines_shifted_bar_by_bar_are_measured_and_enter_the_std() {
     assert!(
         (CENTRE_Z_RMS.0..=CENTRE_Z_RMS.1).contains(&z_rms),
         "RMS(error/std) {z_rms:.2} over {CENTRE_TRIALS} draws, accepted {CENTRE_Z_RMS:?}"
+    );
+}
+
+/// Limbs measured on a wrong edge: this many px off their bar's limb, every
+/// [`WRONG_EDGE_EVERY`]th limb (with their ordinary, sub-pixel covariance).
+const WRONG_EDGE_PX: f64 = 25.0;
+const WRONG_EDGE_EVERY: usize = 23;
+/// Largest parameter error of the two-stage refinement with those wrong edges (m; 6 µm
+/// measured).
+const STAGED_TOLERANCE_M: f64 = 2e-5;
+
+#[test]
+fn limbs_on_wrong_edges_do_not_shrink_the_image_in_the_two_stage_refinement() {
+    let mut scenario = Scenario::paper_like();
+    scenario.noise = AxisNoise::NONE;
+    let set = generate(&scenario, 3).unwrap();
+    let mut photos = with_limb_lines(
+        &set.photos,
+        &synthesis(true),
+        &mut ChaCha8Rng::seed_from_u64(5),
+    );
+    let mut k = 0;
+    for limb in photos
+        .iter_mut()
+        .flat_map(|p| p.bars.iter_mut())
+        .filter_map(|b| b.limbs.as_mut())
+        .flat_map(|l| l.iter_mut())
+    {
+        k += 1;
+        if k % WRONG_EDGE_EVERY == 0 {
+            let across = Vector2::new(limb.normal.x, limb.normal.y).normalize();
+            for end in limb.ends.iter_mut() {
+                *end += across * (WRONG_EDGE_PX / FOCAL_PX);
+            }
+        }
+    }
+    // A board calibration's prior: fx, fy, cx, cy 0.5 px; distortion known.
+    let camera =
+        legcal_lens::Camera::new(1024, 768, FOCAL_PX, FOCAL_PX, 511.5, 383.5, &[0.0; 5]).unwrap();
+    let mut covariance = nalgebra::DMatrix::zeros(9, 9);
+    for i in 0..9 {
+        covariance[(i, i)] = if i < 4 { 0.25 } else { 1e-10 };
+    }
+    let intrinsics = Intrinsics::Prior { camera, covariance };
+    let start = perturbed(&scenario.truth, &set.cam_from_base);
+    let options = Options::new(scenario.legs.clone(), FOCAL_PX, intrinsics);
+    let plain = refine(&photos, &start, &options);
+    let weighted = refine_staged(&photos, &start, &options).unwrap();
+    let e = errors(&weighted.params, &scenario.truth);
+    for i in 0..7 {
+        assert!(
+            e[i].abs() <= STAGED_TOLERANCE_M,
+            "{}: error {:e} m in two stages (variance factor {})",
+            PARAM_NAMES[i],
+            e[i],
+            weighted.variance_factor
+        );
+    }
+    // The defect: plain least squares in the first pass, led by the wrong edges, shrinks the
+    // image (the focal length 93 % up, L 9 m off, measured).
+    let plain = plain.unwrap();
+    assert!(
+        plain.variance_factor > 25.0,
+        "the plain refinement recovered (variance factor {}): the scenario no longer shows the defect",
+        plain.variance_factor
     );
 }

@@ -10,9 +10,10 @@ use legcal_dataset::{legs_csv, Photo};
 use legcal_identify::{four_step_planned, plan_with_legs, FourStep};
 use legcal_lens::Camera;
 use legcal_limbs::{measure_photo_in, PhotoMeasurement, Prior, SearchRange, Workspace};
-use legcal_refine::{Refined, Start};
+use legcal_refine::{RefineError, Refined, Start};
 use rayon::prelude::*;
 
+use crate::record::refinement_gates;
 use crate::refinement::Refiner;
 use crate::{Inputs, Observer, PipelineError, Stages};
 
@@ -315,16 +316,25 @@ pub fn identify_and_look_again(
         params: four.params,
         cam_from_base: four.cam_from_base,
     };
-    let first = stages.time(observer, "refinement", || {
-        refiner
-            .refine(&photos, &start)
-            .map_err(|error| PipelineError::Refinement {
+    let prior_start = Start {
+        params: inputs.config.prior,
+        cam_from_base: inputs
+            .config
+            .camera_prior
+            .as_ref()
+            .and_then(|c| c.cam_from_base())
+            .unwrap_or(four.cam_from_base),
+    };
+    let (first, start_note) = stages.time(observer, "refinement", || {
+        refine_from_either(refiner, &photos, &start, &prior_start).map_err(|error| {
+            PipelineError::Refinement {
                 error,
                 axes: Box::new(legcal_dataset::AxesFile::from_photos(
                     &photos,
                     Some(legcal_dataset::ToolStamp::of_this_process()),
                 )),
-            })
+            }
+        })
     })?;
     let look = stages.time_infallible(observer, "second look", || {
         second_look(inputs, camera, overlays, measured, &first, observer)
@@ -344,13 +354,83 @@ pub fn identify_and_look_again(
                 .map_err(PipelineError::RefinementAgain)
         }
     })?;
+    let mut plan_warnings: Vec<String> = plan_warnings.iter().map(|w| w.to_string()).collect();
+    plan_warnings.extend(start_note);
     Ok(Identified {
         four,
-        plan_warnings: plan_warnings.iter().map(|w| w.to_string()).collect(),
+        plan_warnings,
         first,
         look,
         refined,
     })
+}
+
+/// The refinement from the four steps' estimate; when it fails one of its quality gates or
+/// does not converge, again in two stages (`Refiner::refine_staged`: the intrinsics held,
+/// then the chosen treatment with its first pass weighted) from the four steps, then from the
+/// prior, until one passes the gates; the result with fewer failed gates is kept (the smaller
+/// variance factor between equals). On 3 of 49 renders of two plans, limbs measured on wrong
+/// edges led the plain first pass away (limb residuals 25–64× their size; on one, the focal
+/// length doubled and `L` 1 km, from the truth as from the four steps). Behaviour is unchanged
+/// where the first refinement passes. The note says what was done.
+fn refine_from_either(
+    refiner: &Refiner,
+    photos: &[Photo],
+    four_steps: &Start,
+    prior: &Start,
+) -> Result<(Refined, Option<String>), RefineError> {
+    let first = refiner.refine(photos, four_steps);
+    let why = match &first {
+        Ok(refined) if refinement_gates(refined).is_empty() => return first.map(|r| (r, None)),
+        Ok(refined) => refinement_gates(refined).join("; "),
+        Err(error) => error.to_string(),
+    };
+    let rank = |r: &Refined| (refinement_gates(r).len(), r.variance_factor);
+    let better = |a: &Refined, b: &Refined| {
+        let (ra, rb) = (rank(a), rank(b));
+        ra.0 < rb.0 || (ra.0 == rb.0 && ra.1 < rb.1)
+    };
+    let (mut best, first_error) = match first {
+        Ok(refined) => (Some(refined), None),
+        Err(error) => (None, Some(error)),
+    };
+    let mut tried = Vec::new();
+    for (name, start) in [
+        ("from the four steps", four_steps),
+        ("from the prior", prior),
+    ] {
+        let outcome = match refiner.refine_staged(photos, start) {
+            Ok(again) => {
+                let failed = refinement_gates(&again);
+                let passed = failed.is_empty();
+                tried.push(if passed {
+                    format!("{name}: passes its gates")
+                } else {
+                    format!("{name}: fails too ({})", failed.join("; "))
+                });
+                if best.as_ref().is_none_or(|b| better(&again, b)) {
+                    best = Some(again);
+                }
+                passed
+            }
+            Err(error) => {
+                tried.push(format!("{name}: {error}"));
+                false
+            }
+        };
+        if outcome {
+            break;
+        }
+    }
+    let note = format!(
+        "the refinement from the four steps failed ({why}); refined again in two stages (the intrinsics held, then weighted from there): {}",
+        tried.join("; ")
+    );
+    match (best, first_error) {
+        (Some(refined), _) => Ok((refined, Some(note))),
+        (None, Some(error)) => Err(error),
+        (None, None) => Err(RefineError::NotConverged { termination: note }),
+    }
 }
 
 /// A second look, predicted from `refined` (the parameters and camera pose fitted to what the

@@ -501,6 +501,20 @@ fn quality_gates(
     photos: usize,
 ) -> Vec<String> {
     let mut failed: Vec<String> = camera.failed_gate().into_iter().collect();
+    failed.extend(refinement_gates(refined));
+    if excluded as f64 > EXCLUDED_GATE * photos as f64 {
+        failed.push(format!(
+            "legs: {excluded} of {photos} photos had no bar found (gate {:.0} %)",
+            EXCLUDED_GATE * 100.0
+        ));
+    }
+    failed
+}
+
+/// The refinement's own quality gates that failed, as sentences: limb residuals too large for
+/// their noise, or too many limbs down-weighted as outliers.
+pub(crate) fn refinement_gates(refined: &Refined) -> Vec<String> {
+    let mut failed = Vec::new();
     if refined.variance_factor > VARIANCE_FACTOR_GATE {
         failed.push(format!(
             "refinement: the limb residuals are {:.1}× their expected size (variance factor {:.1}, gate {VARIANCE_FACTOR_GATE})",
@@ -514,12 +528,6 @@ fn quality_gates(
             "refinement: {down} of {} limb lines down-weighted as outliers (gate {:.0} %)",
             refined.limbs.len(),
             DOWNWEIGHTED_GATE * 100.0
-        ));
-    }
-    if excluded as f64 > EXCLUDED_GATE * photos as f64 {
-        failed.push(format!(
-            "legs: {excluded} of {photos} photos had no bar found (gate {:.0} %)",
-            EXCLUDED_GATE * 100.0
         ));
     }
     failed

@@ -5,7 +5,7 @@
 use legcal_dataset::Photo;
 use legcal_lens::CalibratedCamera;
 use legcal_model::LegGeometry;
-use legcal_refine::{refine, Intrinsics, Options, RefineError, Refined, Start};
+use legcal_refine::{refine, refine_staged, Intrinsics, Options, RefineError, Refined, Start};
 
 use crate::{Inputs, PipelineError};
 
@@ -97,6 +97,12 @@ impl Refiner {
         self.refine_in(photos, start, self.mode)
     }
 
+    /// [`Refiner::refine`] in two stages (`legcal_refine::refine_staged`): the intrinsics held
+    /// first, then the chosen treatment from there with its first pass weighted.
+    pub fn refine_staged(&self, photos: &[Photo], start: &Start) -> Result<Refined, RefineError> {
+        refine_staged(photos, start, &self.options(self.mode))
+    }
+
     /// Refines from `start` with the treatment `mode`.
     pub fn refine_in(
         &self,
@@ -104,8 +110,11 @@ impl Refiner {
         start: &Start,
         mode: IntrinsicsMode,
     ) -> Result<Refined, RefineError> {
-        let options = Options::new(self.legs.clone(), self.focal_px, self.intrinsics(mode));
-        refine(photos, start, &options)
+        refine(photos, start, &self.options(mode))
+    }
+
+    fn options(&self, mode: IntrinsicsMode) -> Options {
+        Options::new(self.legs.clone(), self.focal_px, self.intrinsics(mode))
     }
 }
 

@@ -216,6 +216,12 @@ pub struct Options {
     pub huber_k: Option<f64>,
     /// Edge-point noise (px) for the Cramér–Rao bound.
     pub crb_sigma_px: f64,
+    /// With `huber_k`: the first pass is weighted too, by the Huber weights of the start's
+    /// residuals, instead of plain least squares. Limbs measured on the wrong edges, thousands
+    /// of their σ off, otherwise lead the first pass; with the intrinsics free it can then
+    /// shrink the image towards the principal point (one render of a plan ended with the focal
+    /// length doubled and `L` 1 km long, from the truth as from the four steps).
+    pub robust_start: bool,
 }
 
 impl Options {
@@ -230,6 +236,7 @@ impl Options {
             estimate_edge_bias: true,
             huber_k: Some(3.0),
             crb_sigma_px: CRB_SIGMA_PX,
+            robust_start: false,
         }
     }
 }
@@ -836,6 +843,32 @@ fn whitening_of(covariance: &Matrix2<f64>) -> Option<Matrix2<f64>> {
     covariance.cholesky()?.l().try_inverse()
 }
 
+/// [`refine`] in two stages, for a start that plain [`refine`] cannot recover from: first with
+/// the intrinsics held, which cannot shrink the image (every residual, the wrong edges' too,
+/// falls as the image shrinks towards the principal point, and a board prior's cost for that
+/// is finite); then with `options.intrinsics` from that estimate, the first pass weighted by the
+/// Huber weights there (`robust_start`), where the wrong edges stand out. With the intrinsics
+/// held in `options`, one stage weighted from the start.
+pub fn refine_staged(
+    photos: &[Photo],
+    start: &Start,
+    options: &Options,
+) -> Result<Refined, RefineError> {
+    let mut second = options.clone();
+    second.robust_start = true;
+    if matches!(options.intrinsics, Intrinsics::Fixed) {
+        return refine(photos, start, &second);
+    }
+    let mut held = options.clone();
+    held.intrinsics = Intrinsics::Fixed;
+    let first = refine(photos, start, &held)?;
+    let from = Start {
+        params: first.params,
+        cam_from_base: first.cam_from_base,
+    };
+    refine(photos, &from, &second)
+}
+
 /// Refines the four steps' estimate from the photos' limb lines.
 pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refined, RefineError> {
     let full0 = start_vector(start);
@@ -1137,6 +1170,10 @@ struct Solved {
 fn solve_reweighted(problem: &Problem, layout: &Layout) -> Result<Solved, RefineError> {
     let mut x = layout.pack_start();
     let mut weights = vec![1.0; problem.measurements.len()];
+    if let (true, Some(k)) = (problem.options.robust_start, problem.options.huber_k) {
+        let norms = normalized_norms(problem, &layout.unpack(&x), &weights);
+        weights = huber_weights(&norms, k, robust_scale(&norms));
+    }
     let solver_options = SolverOptions {
         max_iterations: 100,
         cost_tolerance: 1e-12,
