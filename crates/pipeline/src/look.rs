@@ -326,15 +326,15 @@ pub fn identify_and_look_again(
             .unwrap_or(four.cam_from_base),
     };
     let (first, start_note) = stages.time(observer, "refinement", || {
-        refine_from_either(refiner, &photos, &start, &prior_start).map_err(|error| {
-            PipelineError::Refinement {
+        refine_from_either(refiner, &photos, ("the four steps", &start), &prior_start).map_err(
+            |error| PipelineError::Refinement {
                 error,
                 axes: Box::new(legcal_dataset::AxesFile::from_photos(
                     &photos,
                     Some(legcal_dataset::ToolStamp::of_this_process()),
                 )),
-            }
-        })
+            },
+        )
     })?;
     let look = stages.time_infallible(observer, "second look", || {
         second_look(inputs, camera, overlays, measured, &first, observer)
@@ -345,17 +345,22 @@ pub fn identify_and_look_again(
         params: first.params,
         cam_from_base: first.cam_from_base,
     };
-    let refined = stages.time(observer, "refinement again", || {
+    let (refined, again_note) = stages.time(observer, "refinement again", || {
         if look.improved.is_empty() {
-            Ok(first.clone())
+            Ok((first.clone(), None))
         } else {
-            refiner
-                .refine(&measured.photos, &start)
-                .map_err(PipelineError::RefinementAgain)
+            refine_from_either(
+                refiner,
+                &measured.photos,
+                ("the first refinement", &start),
+                &prior_start,
+            )
+            .map_err(PipelineError::RefinementAgain)
         }
     })?;
     let mut plan_warnings: Vec<String> = plan_warnings.iter().map(|w| w.to_string()).collect();
     plan_warnings.extend(start_note);
+    plan_warnings.extend(again_note);
     Ok(Identified {
         four,
         plan_warnings,
@@ -365,10 +370,10 @@ pub fn identify_and_look_again(
     })
 }
 
-/// The refinement from the four steps' estimate; when it fails one of its quality gates or
-/// does not converge, again in two stages (`Refiner::refine_staged`: the intrinsics held,
-/// then the chosen treatment with its first pass weighted) from the four steps, then from the
-/// prior, until one passes the gates; the result with fewer failed gates is kept (the smaller
+/// The refinement from `start` (the four steps' estimate, or the first refinement's after the
+/// second look); when it fails one of its quality gates or does not converge, again in two
+/// stages (`Refiner::refine_staged`: the intrinsics held, then the chosen treatment with its
+/// first pass weighted) from `start`, then from the prior, until one passes the gates; the result with fewer failed gates is kept (the smaller
 /// variance factor between equals). On 3 of 49 renders of two plans, limbs measured on wrong
 /// edges led the plain first pass away (limb residuals 25–64× their size; on one, the focal
 /// length doubled and `L` 1 km, from the truth as from the four steps). Behaviour is unchanged
@@ -376,10 +381,10 @@ pub fn identify_and_look_again(
 fn refine_from_either(
     refiner: &Refiner,
     photos: &[Photo],
-    four_steps: &Start,
+    (start_name, start): (&str, &Start),
     prior: &Start,
 ) -> Result<(Refined, Option<String>), RefineError> {
-    let first = refiner.refine(photos, four_steps);
+    let first = refiner.refine(photos, start);
     let why = match &first {
         Ok(refined) if refinement_gates(refined).is_empty() => return first.map(|r| (r, None)),
         Ok(refined) => refinement_gates(refined).join("; "),
@@ -395,18 +400,15 @@ fn refine_from_either(
         Err(error) => (None, Some(error)),
     };
     let mut tried = Vec::new();
-    for (name, start) in [
-        ("from the four steps", four_steps),
-        ("from the prior", prior),
-    ] {
+    for (name, start) in [(start_name, start), ("the prior", prior)] {
         let outcome = match refiner.refine_staged(photos, start) {
             Ok(again) => {
                 let failed = refinement_gates(&again);
                 let passed = failed.is_empty();
                 tried.push(if passed {
-                    format!("{name}: passes its gates")
+                    format!("from {name}: passes its gates")
                 } else {
-                    format!("{name}: fails too ({})", failed.join("; "))
+                    format!("from {name}: fails too ({})", failed.join("; "))
                 });
                 if best.as_ref().is_none_or(|b| better(&again, b)) {
                     best = Some(again);
@@ -414,7 +416,7 @@ fn refine_from_either(
                 passed
             }
             Err(error) => {
-                tried.push(format!("{name}: {error}"));
+                tried.push(format!("from {name}: {error}"));
                 false
             }
         };
@@ -423,7 +425,7 @@ fn refine_from_either(
         }
     }
     let note = format!(
-        "the refinement from the four steps failed ({why}); refined again in two stages (the intrinsics held, then weighted from there): {}",
+        "the refinement from {start_name} failed ({why}); refined again in two stages (the intrinsics held, then weighted from there): {}",
         tried.join("; ")
     );
     match (best, first_error) {
