@@ -1,9 +1,13 @@
 //! Study: the refinement of one `legcal run` output from several starts (the four steps, the
-//! prior, the truth) and intrinsics treatments, to see where it runs away.
+//! prior, the truth), with the intrinsics' prior, held, and in two stages
+//! (`legcal_refine::refine_staged`), to see where it runs away.
+//!
+//! `SCALE=F refine_starts DATASET` (a dataset with `truth.json` and the `out/` of `legcal
+//! run`): `out/axes.json`'s covariances are scaled by the run's variance factor (widths
+//! modelled); `SCALE` divides them by `F` again, to refine what the run refined.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 use legcal_dataset::{isometry_of, legs_csv, AxesFile, CameraFile, I4Config, TruthFile};
-use legcal_pipeline::record::RunParamsFile;
-use legcal_refine::{refine, Intrinsics, Options, Start};
+use legcal_refine::{refine, refine_staged, Intrinsics, Options, Start};
 use legcal_tests::errors;
 fn main() {
     let dir = std::path::PathBuf::from(std::env::args().nth(1).unwrap());
@@ -22,7 +26,6 @@ fn main() {
     let config = I4Config::load(&dir.join("i4.toml")).unwrap();
     let truth = TruthFile::load(&dir.join("truth.json")).unwrap();
     let text = std::fs::read_to_string(dir.join("out/i4-params.json")).unwrap();
-    let file: RunParamsFile = serde_json::from_str(&text).unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
     let four: legcal_model::Params =
         serde_json::from_value(v["residuals"]["four_step"]["params"].clone()).unwrap();
@@ -33,7 +36,6 @@ fn main() {
         .cam_from_base()
         .unwrap();
     let truth_pose = isometry_of(&truth.cam_from_base).unwrap();
-    let _ = file;
     let starts = [
         ("four steps, prior pose", four, prior_pose),
         ("prior", config.prior, prior_pose),
@@ -43,7 +45,7 @@ fn main() {
     for (mode_name, intrinsics) in [
         ("prior", Intrinsics::prior(&calibrated).unwrap()),
         ("fixed", Intrinsics::Fixed),
-        ("robust", Intrinsics::prior(&calibrated).unwrap()),
+        ("staged", Intrinsics::prior(&calibrated).unwrap()),
     ] {
         for (name, params, pose) in &starts {
             let mut options = Options::new(
@@ -53,7 +55,16 @@ fn main() {
             );
             options.robust_start = mode_name == "robust";
             let t = std::time::Instant::now();
-            match refine(&photos, &Start { params: *params, cam_from_base: *pose }, &options) {
+            let start = Start {
+                params: *params,
+                cam_from_base: *pose,
+            };
+            let result = if mode_name == "staged" {
+                refine_staged(&photos, &start, &options)
+            } else {
+                refine(&photos, &start, &options)
+            };
+            match result {
                 Ok(r) => println!(
                     "{mode_name:>6} {name:>26}: vf {:8.2} cost {:.3e} -> {:.3e} focal {:+.2e} errors µm {:?} iters {:?} ({:.1} s)",
                     r.variance_factor,

@@ -5,6 +5,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
 
 use legcal_model::{Params, PARAM_NAMES};
+use legcal_pipeline::record::VARIANCE_FACTOR_GATE;
 use legcal_refine::{refine, refine_staged, Intrinsics, Options, Start, Widths};
 use legcal_synth::{generate, AxisNoise, Scenario};
 use legcal_tests::{errors, with_limb_lines, LimbSynthesis};
@@ -403,6 +404,8 @@ const WRONG_EDGE_EVERY: usize = 23;
 /// Largest parameter error of the two-stage refinement with those wrong edges (m; 6 µm
 /// measured).
 const STAGED_TOLERANCE_M: f64 = 2e-5;
+/// Largest error of its focal scale (measured 1.6e-5).
+const FOCAL_SCALE_TOLERANCE: f64 = 1e-4;
 
 #[test]
 fn limbs_on_wrong_edges_do_not_shrink_the_image_in_the_two_stage_refinement() {
@@ -451,12 +454,20 @@ fn limbs_on_wrong_edges_do_not_shrink_the_image_in_the_two_stage_refinement() {
             weighted.variance_factor
         );
     }
-    // The defect: plain least squares in the first pass, led by the wrong edges, shrinks the
-    // image (the focal length 93 % up, L 9 m off, measured).
-    let plain = plain.unwrap();
+    // The image as refined keeps its scale (the synthesis' focal scale is 6e-4).
     assert!(
-        plain.variance_factor > 25.0,
-        "the plain refinement recovered (variance factor {}): the scenario no longer shows the defect",
-        plain.variance_factor
+        (weighted.focal_scale - 6e-4).abs() < FOCAL_SCALE_TOLERANCE,
+        "focal scale {} in two stages",
+        weighted.focal_scale
     );
+    // The defect: plain least squares in the first pass, led by the wrong edges, shrinks the
+    // image (measured: focal scale +0.93, L 9 m off), or does not converge.
+    if let Ok(plain) = plain {
+        assert!(
+            plain.variance_factor > VARIANCE_FACTOR_GATE && plain.focal_scale > 0.5,
+            "the plain refinement recovered (variance factor {}, focal scale {}): the scenario no longer shows the defect",
+            plain.variance_factor,
+            plain.focal_scale
+        );
+    }
 }

@@ -83,6 +83,9 @@ pub fn run(args: &Args, ui: &Ui) -> Result<Outcome> {
     );
     match identified {
         Ok(identified) => {
+            for note in &identified.refinement_notes {
+                ui.warn(note);
+            }
             let look = &identified.look;
             if !look.photos.is_empty() {
                 ui.info(format_args!(

@@ -135,7 +135,9 @@ fn setup_of(args: &Args) -> Result<(Setup, PathBuf)> {
 /// The std's range over `[plan] prior_tolerance` when it gives one, with what it is printed.
 fn range_over_tolerance(setup: &Setup, rows: &[LegRow]) -> Result<Option<ToleranceRange>> {
     if !setup.ranges.has_tolerance() {
-        println!("(no [plan] prior_tolerance: the std is predicted at the prior only)");
+        println!(
+            "([plan] prior_tolerance gives no parameter a tolerance: the std is predicted at the prior only)"
+        );
         return Ok(None);
     }
     let range = tolerance_range(setup, rows)?;
@@ -152,6 +154,14 @@ fn range_over_tolerance(setup: &Setup, rows: &[LegRow]) -> Result<Option<Toleran
         }
     );
     Ok(Some(range))
+}
+
+/// The std table's columns of the range, when there is one.
+fn range_columns(range: &Option<ToleranceRange>) -> Vec<(&'static str, [f64; 7])> {
+    range
+        .iter()
+        .flat_map(|r| [("tolerance min", r.min), ("tolerance max", r.max)])
+        .collect()
 }
 
 /// The page beside the plan: `.csv` replaced by `.html`, any other name given `.html` (a dot
@@ -187,9 +197,7 @@ pub fn run(args: &Args, _ui: &Ui) -> Result<Outcome> {
         );
         let range = range_over_tolerance(&setup, &rows)?;
         let mut columns = vec![("std", checked.prediction.diagnostics.std)];
-        if let Some(range) = &range {
-            columns.extend([("tolerance min", range.min), ("tolerance max", range.max)]);
-        }
+        columns.extend(range_columns(&range));
         println!("{}", std_table_mm(&columns));
         let mut notes: Vec<String> = checked
             .unusable
@@ -250,9 +258,7 @@ pub fn run(args: &Args, _ui: &Ui) -> Result<Outcome> {
     );
     let range = range_over_tolerance(&setup, &planned.rows)?;
     let mut columns = vec![("plan", std)];
-    if let Some(range) = &range {
-        columns.extend([("tolerance min", range.min), ("tolerance max", range.max)]);
-    }
+    columns.extend(range_columns(&range));
     if let Some((_, other)) = &compare {
         columns.push(("dataset's own", *other));
     }

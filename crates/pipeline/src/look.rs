@@ -13,7 +13,7 @@ use legcal_limbs::{measure_photo_in, PhotoMeasurement, Prior, SearchRange, Works
 use legcal_refine::{RefineError, Refined, Start};
 use rayon::prelude::*;
 
-use crate::record::refinement_gates;
+use crate::record::{refinement_gates, VARIANCE_FACTOR_GATE};
 use crate::refinement::Refiner;
 use crate::{Inputs, Observer, PipelineError, Stages};
 
@@ -267,12 +267,15 @@ pub struct Identified {
     pub four: FourStep,
     /// Step 0's warnings on the photos as the second look left them (bars missing, …).
     pub plan_warnings: Vec<String>,
-    /// The refinement from the four steps, which the second look is predicted from.
+    /// The first refinement (from the four steps, or from the prior when that ran away), which
+    /// the second look is predicted from.
     pub first: Refined,
     /// What the second look did.
     pub look: SecondLook,
     /// The refinement after the second look (`first` again when it changed nothing).
     pub refined: Refined,
+    /// What was done when a refinement ran away ([`refine_from_either`]), one sentence each.
+    pub refinement_notes: Vec<String>,
 }
 
 impl Identified {
@@ -284,9 +287,10 @@ impl Identified {
         }
     }
 
-    /// Step 0's warnings and the limb stage's, in that order.
+    /// Step 0's warnings, the refinements' notes and the limb stage's, in that order.
     pub fn warnings(&self, measured: &Measured) -> Vec<String> {
         let mut warnings = self.plan_warnings.clone();
+        warnings.extend(self.refinement_notes.iter().cloned());
         warnings.extend(measured.warnings.iter().cloned());
         warnings
     }
@@ -358,26 +362,33 @@ pub fn identify_and_look_again(
             .map_err(PipelineError::RefinementAgain)
         }
     })?;
-    let mut plan_warnings: Vec<String> = plan_warnings.iter().map(|w| w.to_string()).collect();
-    plan_warnings.extend(start_note);
-    plan_warnings.extend(again_note);
     Ok(Identified {
         four,
-        plan_warnings,
+        plan_warnings: plan_warnings.iter().map(|w| w.to_string()).collect(),
         first,
         look,
         refined,
+        refinement_notes: start_note.into_iter().chain(again_note).collect(),
     })
 }
 
+/// Whether a refinement ran away: its limb residuals over the quality gate
+/// ([`VARIANCE_FACTOR_GATE`]), or it did not converge.
+fn ran_away(result: &Result<Refined, RefineError>) -> bool {
+    match result {
+        Ok(refined) => refined.variance_factor > VARIANCE_FACTOR_GATE,
+        Err(error) => matches!(error, RefineError::NotConverged { .. }),
+    }
+}
+
 /// The refinement from `start` (the four steps' estimate, or the first refinement's after the
-/// second look); when it fails one of its quality gates or does not converge, again in two
-/// stages (`Refiner::refine_staged`: the intrinsics held, then the chosen treatment with its
-/// first pass weighted) from `start`, then from the prior, until one passes the gates; the result with fewer failed gates is kept (the smaller
-/// variance factor between equals). On 3 of 49 renders of two plans, limbs measured on wrong
-/// edges led the plain first pass away (limb residuals 25–64× their size; on one, the focal
-/// length doubled and `L` 1 km, from the truth as from the four steps). Behaviour is unchanged
-/// where the first refinement passes. The note says what was done.
+/// second look); when it runs away ([`ran_away`]), again in two stages
+/// (`Refiner::refine_staged`: the intrinsics held, then the chosen treatment with its first
+/// pass weighted) from `start`, then from the prior, until one passes the refinement's gates.
+/// Of all the attempts, the one with fewer failed gates is kept (then the smaller variance
+/// factor). Limbs on wrong edges can lead the plain first pass to shrink the image
+/// (`docs/math/refinement.md`, Robustness). Where the first attempt does not run away, it is
+/// the result, as before; the note says what was done otherwise, and which was kept.
 fn refine_from_either(
     refiner: &Refiner,
     photos: &[Photo],
@@ -385,23 +396,20 @@ fn refine_from_either(
     prior: &Start,
 ) -> Result<(Refined, Option<String>), RefineError> {
     let first = refiner.refine(photos, start);
+    if !ran_away(&first) {
+        return first.map(|r| (r, None));
+    }
     let why = match &first {
-        Ok(refined) if refinement_gates(refined).is_empty() => return first.map(|r| (r, None)),
         Ok(refined) => refinement_gates(refined).join("; "),
         Err(error) => error.to_string(),
     };
     let rank = |r: &Refined| (refinement_gates(r).len(), r.variance_factor);
-    let better = |a: &Refined, b: &Refined| {
-        let (ra, rb) = (rank(a), rank(b));
-        ra.0 < rb.0 || (ra.0 == rb.0 && ra.1 < rb.1)
-    };
-    let (mut best, first_error) = match first {
-        Ok(refined) => (Some(refined), None),
-        Err(error) => (None, Some(error)),
-    };
+    let mut best: Option<(String, Refined)> = first
+        .ok()
+        .map(|r| (format!("the refinement from {start_name}"), r));
     let mut tried = Vec::new();
-    for (name, start) in [(start_name, start), ("the prior", prior)] {
-        let outcome = match refiner.refine_staged(photos, start) {
+    for (name, from) in [(start_name, start), ("the prior", prior)] {
+        match refiner.refine_staged(photos, from) {
             Ok(again) => {
                 let failed = refinement_gates(&again);
                 let passed = failed.is_empty();
@@ -410,28 +418,23 @@ fn refine_from_either(
                 } else {
                     format!("from {name}: fails too ({})", failed.join("; "))
                 });
-                if best.as_ref().is_none_or(|b| better(&again, b)) {
-                    best = Some(again);
+                if best.as_ref().is_none_or(|(_, b)| rank(&again) < rank(b)) {
+                    best = Some((format!("the two stages from {name}"), again));
                 }
-                passed
+                if passed {
+                    break;
+                }
             }
-            Err(error) => {
-                tried.push(format!("from {name}: {error}"));
-                false
-            }
-        };
-        if outcome {
-            break;
+            Err(error) => tried.push(format!("from {name}: {error}")),
         }
     }
     let note = format!(
         "the refinement from {start_name} failed ({why}); refined again in two stages (the intrinsics held, then weighted from there): {}",
         tried.join("; ")
     );
-    match (best, first_error) {
-        (Some(refined), _) => Ok((refined, Some(note))),
-        (None, Some(error)) => Err(error),
-        (None, None) => Err(RefineError::NotConverged { termination: note }),
+    match best {
+        Some((kept, refined)) => Ok((refined, Some(format!("{note}; kept: {kept}")))),
+        None => Err(RefineError::NotConverged { termination: note }),
     }
 }
 

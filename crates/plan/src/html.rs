@@ -111,9 +111,8 @@ pub fn page(page: &Page) -> String {
             );
         }
         None => html.push_str(
-            "<p>The std is predicted at the prior; how far the true parameters may be from it is \
-             not given (<code>[plan] prior_tolerance</code>), so nothing says how much it changes \
-             on the robot.</p>",
+            "<p>The std is predicted at the prior; <code>[plan] prior_tolerance</code> gives no \
+             parameter a tolerance, so nothing says how much it changes on the robot.</p>",
         ),
     }
     html.push_str("<h2>Standard deviation against the number of photos</h2>");
@@ -171,7 +170,7 @@ pub fn page(page: &Page) -> String {
 fn tolerance_in_words(tolerance: &[f64; 7]) -> String {
     let named: Vec<String> = (0..7)
         .filter(|&i| tolerance[i] > 0.0)
-        .map(|i| format!("{} ± {} mm", PARAM_NAMES[i], tolerance[i] * 1e3))
+        .map(|i| format!("{} ± {:.1} mm", PARAM_NAMES[i], tolerance[i] * 1e3))
         .collect();
     named.join(", ")
 }

@@ -140,9 +140,12 @@ pub enum PlanError {
     /// The camera cannot be built.
     #[error("the camera: {0}")]
     Camera(String),
-    /// The prediction over the prior's tolerance cannot be made.
-    #[error("{0}")]
-    Tolerance(String),
+    /// No mechanism within `[plan] prior_tolerance` gives a bound for the photos.
+    #[error("none of the {evaluated} mechanisms within [plan] prior_tolerance of the prior gives a bound for these photos")]
+    NoBoundWithinTolerance {
+        /// Mechanisms evaluated.
+        evaluated: usize,
+    },
 }
 
 fn reasons_text(reasons: &[(String, usize)]) -> String {
@@ -470,17 +473,17 @@ pub struct ToleranceRange {
     pub max: [f64; 7],
     /// Mechanisms evaluated (the box's corners and the prior).
     pub evaluated: usize,
-    /// Mechanisms at which the photos could not be predicted (a plate not placed, a bound
-    /// that does not exist); left out of `min` and `max`.
+    /// Mechanisms at which the photos give no bound (too few of them placed and in view, a
+    /// singular or non-finite bound); left out of `min` and `max`. At the others, a photo whose
+    /// plate the mechanism cannot place is left out of that mechanism's bound.
     pub failed: usize,
 }
 
 /// The std of the photos `rows` (`legs.csv` rows: encoder readings, which a mechanism other
 /// than the prior turns into other poses) at the prior and at every corner of the box
-/// `prior ± tolerance` (2ᵏ corners for k parameters with a tolerance). The bound depends on
-/// where the plate truly goes: on the sample's mechanism the prior's `L` 2 cm short and `q04`
-/// 8 cm off put `L`'s bound 23 % below its value at the truth. A smooth function's extremes
-/// over a box are mostly at its corners; between them it is not searched.
+/// `prior ± tolerance` (2ᵏ corners for k parameters with a tolerance): the bound depends on
+/// where the plate truly goes (`docs/plan.md`). A smooth function's extremes over a box are
+/// mostly at its corners; between them it is not searched.
 pub fn tolerance_range(setup: &Setup, rows: &[LegRow]) -> Result<ToleranceRange, PlanError> {
     let tolerance = setup.ranges.prior_tolerance.unwrap_or([0.0; 7]);
     let varied: Vec<usize> = (0..7).filter(|&i| tolerance[i] > 0.0).collect();
@@ -502,7 +505,8 @@ pub fn tolerance_range(setup: &Setup, rows: &[LegRow]) -> Result<ToleranceRange,
         let mut params = prior;
         if k < corners {
             for (bit, &i) in varied.iter().enumerate() {
-                params[i] += if (k >> bit) & 1 == 1 { 1.0 } else { -1.0 } * tolerance[i];
+                let sign = if (k >> bit) & 1 == 1 { 1.0 } else { -1.0 };
+                params[i] += sign * tolerance[i];
             }
         }
         let mut at = setup.clone();
@@ -511,21 +515,23 @@ pub fn tolerance_range(setup: &Setup, rows: &[LegRow]) -> Result<ToleranceRange,
         let (photos, _) = photos_of(&at, rows);
         let all: Vec<usize> = (0..photos.len()).collect();
         let std = information(&at, &photos).and_then(|info| Ok(info.covariance(&all)?));
-        let Ok(covariance) = std else {
+        let std: Option<[f64; 7]> = std.ok().and_then(|covariance| {
+            let std: [f64; 7] = std::array::from_fn(|i| covariance[(i, i)].sqrt());
+            std.iter().all(|s| s.is_finite()).then_some(std)
+        });
+        let Some(std) = std else {
             range.failed += 1;
             continue;
         };
-        for i in 0..7 {
-            let s = covariance[(i, i)].max(0.0).sqrt();
-            range.min[i] = range.min[i].min(s);
-            range.max[i] = range.max[i].max(s);
+        for (i, s) in std.iter().enumerate() {
+            range.min[i] = range.min[i].min(*s);
+            range.max[i] = range.max[i].max(*s);
         }
     }
     if range.failed == range.evaluated {
-        return Err(PlanError::Tolerance(format!(
-            "none of the {} mechanisms within [plan] prior_tolerance of the prior gives a bound for these photos",
-            range.evaluated
-        )));
+        return Err(PlanError::NoBoundWithinTolerance {
+            evaluated: range.evaluated,
+        });
     }
     Ok(range)
 }

@@ -217,10 +217,8 @@ pub struct Options {
     /// Edge-point noise (px) for the Cramér–Rao bound.
     pub crb_sigma_px: f64,
     /// With `huber_k`: the first pass is weighted too, by the Huber weights of the start's
-    /// residuals, instead of plain least squares. Limbs measured on the wrong edges, thousands
-    /// of their σ off, otherwise lead the first pass; with the intrinsics free it can then
-    /// shrink the image towards the principal point (one render of a plan ended with the focal
-    /// length doubled and `L` 1 km long, from the truth as from the four steps).
+    /// residuals, instead of plain least squares, so that limbs on wrong edges, thousands of
+    /// their σ off, do not lead it ([`refine_staged`]).
     pub robust_start: bool,
 }
 
