@@ -27,6 +27,7 @@ use legcal_lens::{CalibratedCamera, Camera};
 use legcal_model::{leg_directions, Bar, LegGeometry, Params, PARAM_NAMES};
 use legcal_refine::{photo_information, Intrinsics, Options, PhotoInformation, Start};
 use nalgebra::{DMatrix, Isometry3, Vector3};
+use rayon::prelude::*;
 
 pub use candidates::{Candidate, Pool};
 pub use diagnostics::Diagnostics;
@@ -501,24 +502,30 @@ pub fn tolerance_range(setup: &Setup, rows: &[LegRow]) -> Result<ToleranceRange,
     } else {
         1usize << varied.len()
     };
-    for k in 0..=corners {
-        let mut params = prior;
-        if k < corners {
-            for (bit, &i) in varied.iter().enumerate() {
-                let sign = if (k >> bit) & 1 == 1 { 1.0 } else { -1.0 };
-                params[i] += sign * tolerance[i];
+    // The mechanisms are independent: evaluated in parallel, folded in order.
+    let stds: Vec<Option<[f64; 7]>> = (0..=corners)
+        .into_par_iter()
+        .map(|k| {
+            let mut params = prior;
+            if k < corners {
+                for (bit, &i) in varied.iter().enumerate() {
+                    let sign = if (k >> bit) & 1 == 1 { 1.0 } else { -1.0 };
+                    params[i] += sign * tolerance[i];
+                }
             }
-        }
-        let mut at = setup.clone();
-        at.params = Params::from_array(params);
-        range.evaluated += 1;
-        let (photos, _) = photos_of(&at, rows);
-        let all: Vec<usize> = (0..photos.len()).collect();
-        let std = information(&at, &photos).and_then(|info| Ok(info.covariance(&all)?));
-        let std: Option<[f64; 7]> = std.ok().and_then(|covariance| {
+            let mut at = setup.clone();
+            at.params = Params::from_array(params);
+            let (photos, _) = photos_of(&at, rows);
+            let all: Vec<usize> = (0..photos.len()).collect();
+            let covariance = information(&at, &photos)
+                .and_then(|info| Ok(info.covariance(&all)?))
+                .ok()?;
             let std: [f64; 7] = std::array::from_fn(|i| covariance[(i, i)].sqrt());
             std.iter().all(|s| s.is_finite()).then_some(std)
-        });
+        })
+        .collect();
+    for std in stds {
+        range.evaluated += 1;
         let Some(std) = std else {
             range.failed += 1;
             continue;
