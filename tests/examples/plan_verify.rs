@@ -30,7 +30,8 @@ use legcal_dataset::{isometry_of, legs_csv, AxesFile, CameraFile, I4Config, Trut
 use legcal_model::PARAM_NAMES;
 use legcal_pipeline::record::RunParamsFile;
 use legcal_plan::{check, tolerance_range, Setup};
-use legcal_refine::{photo_information, refine, Intrinsics, Options, Start};
+use legcal_pipeline::record::VARIANCE_FACTOR_GATE;
+use legcal_refine::{photo_information, refine, refine_staged, Intrinsics, Options, Start};
 use legcal_tests::errors;
 use nalgebra::{DMatrix, DVector};
 
@@ -126,7 +127,12 @@ fn measure(dir: &std::path::Path, file: &RunParamsFile, truth: &TruthFile) -> Op
         params: file.params,
         cam_from_base: isometry_of(&file.cam_from_base)?,
     };
-    let result = refine(&photos, &start, &options).ok()?;
+    // As `legcal run` does: in two stages where the plain refinement runs away (limbs on wrong
+    // edges in axes.json lead its first pass even from the run's estimate).
+    let result = match refine(&photos, &start, &options) {
+        Ok(r) if r.variance_factor <= VARIANCE_FACTOR_GATE => r,
+        _ => refine_staged(&photos, &start, &options).ok()?,
+    };
     let at = Start {
         params: result.params,
         cam_from_base: result.cam_from_base,
@@ -377,6 +383,14 @@ fn main() {
             v.iter().cloned().fold(0.0, f64::max).sqrt(),
         )
     };
+    // The median render's χ² noise: the pooled mean of σ̂² is raised by the few renders with
+    // limbs near the rejection threshold.
+    let median_chi2 = {
+        let mut v: Vec<f64> = measured.iter().map(|m| m.sigma2).collect();
+        v.sort_by(f64::total_cmp);
+        let (_, low, high) = pooled(&|m| m.sigma2);
+        (v[v.len() / 2].sqrt(), low, high)
+    };
     let mut worst_lines = Vec::new();
     for (name, (sigma, low, high)) in [
         ("information-equivalent", pooled(&|m| m.equivalent2)),
@@ -384,6 +398,7 @@ fn main() {
             "χ² of the limbs against the ideal covariance",
             pooled(&|m| m.sigma2),
         ),
+        ("the median render's χ²", median_chi2),
     ] {
         let at_prior = predict(&setup, sigma);
         let at_truth = predict(truth_setup.as_ref().unwrap(), sigma);
