@@ -165,15 +165,21 @@ const PRIOR_TOLERANCE_M: f64 = 1e-5;
 /// Largest relative error of the focal scale in that case.
 const PRIOR_SCALE_RELATIVE_TOLERANCE: f64 = 0.05;
 
-#[test]
-fn a_prior_on_the_intrinsics_is_sharpened_by_the_leg_photos() {
-    // A pinhole calibration 0.5 px uncertain in fx, fy, cx, cy; its distortion known.
+/// A pinhole calibration 0.5 px uncertain in fx, fy, cx, cy, its distortion known: the camera
+/// and the covariance of its parameters.
+fn pinhole_prior() -> (legcal_lens::Camera, nalgebra::DMatrix<f64>) {
     let camera =
         legcal_lens::Camera::new(1024, 768, FOCAL_PX, FOCAL_PX, 511.5, 383.5, &[0.0; 5]).unwrap();
     let mut covariance = nalgebra::DMatrix::zeros(9, 9);
     for i in 0..9 {
         covariance[(i, i)] = if i < 4 { 0.25 } else { 1e-10 };
     }
+    (camera, covariance)
+}
+
+#[test]
+fn a_prior_on_the_intrinsics_is_sharpened_by_the_leg_photos() {
+    let (camera, covariance) = pinhole_prior();
     let (refined, _, made) = refine_exact(
         Intrinsics::Prior {
             camera: camera.clone(),
@@ -432,13 +438,7 @@ fn limbs_on_wrong_edges_do_not_shrink_the_image_in_the_two_stage_refinement() {
             }
         }
     }
-    // A board calibration's prior: fx, fy, cx, cy 0.5 px; distortion known.
-    let camera =
-        legcal_lens::Camera::new(1024, 768, FOCAL_PX, FOCAL_PX, 511.5, 383.5, &[0.0; 5]).unwrap();
-    let mut covariance = nalgebra::DMatrix::zeros(9, 9);
-    for i in 0..9 {
-        covariance[(i, i)] = if i < 4 { 0.25 } else { 1e-10 };
-    }
+    let (camera, covariance) = pinhole_prior();
     let intrinsics = Intrinsics::Prior { camera, covariance };
     let start = perturbed(&scenario.truth, &set.cam_from_base);
     let options = Options::new(scenario.legs.clone(), FOCAL_PX, intrinsics);
