@@ -5,7 +5,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
 
 use legcal_model::{Params, PARAM_NAMES};
+use legcal_pipeline::look::refine_from_either;
 use legcal_pipeline::record::VARIANCE_FACTOR_GATE;
+use legcal_pipeline::refinement::{IntrinsicsMode, Refiner};
 use legcal_refine::{refine, refine_staged, Intrinsics, Options, Start, Widths};
 use legcal_synth::{generate, AxisNoise, Scenario};
 use legcal_tests::{errors, with_limb_lines, LimbSynthesis};
@@ -413,8 +415,15 @@ const STAGED_TOLERANCE_M: f64 = 2e-5;
 /// Largest error of its focal scale (measured 1.6e-5).
 const FOCAL_SCALE_TOLERANCE: f64 = 1e-4;
 
-#[test]
-fn limbs_on_wrong_edges_do_not_shrink_the_image_in_the_two_stage_refinement() {
+/// The paper-like set (seed 3) as limb lines with edge noise, every [`WRONG_EDGE_EVERY`]th limb
+/// moved [`WRONG_EDGE_PX`] across (`wrong_edges` false: none moved).
+fn limb_lines_with_wrong_edges(
+    wrong_edges: bool,
+) -> (
+    Scenario,
+    legcal_synth::SyntheticSet,
+    Vec<legcal_dataset::Photo>,
+) {
     let mut scenario = Scenario::paper_like();
     scenario.noise = AxisNoise::NONE;
     let set = generate(&scenario, 3).unwrap();
@@ -431,13 +440,19 @@ fn limbs_on_wrong_edges_do_not_shrink_the_image_in_the_two_stage_refinement() {
         .flat_map(|l| l.iter_mut())
     {
         k += 1;
-        if k % WRONG_EDGE_EVERY == 0 {
+        if wrong_edges && k % WRONG_EDGE_EVERY == 0 {
             let across = Vector2::new(limb.normal.x, limb.normal.y).normalize();
             for end in limb.ends.iter_mut() {
                 *end += across * (WRONG_EDGE_PX / FOCAL_PX);
             }
         }
     }
+    (scenario, set, photos)
+}
+
+#[test]
+fn limbs_on_wrong_edges_do_not_shrink_the_image_in_the_two_stage_refinement() {
+    let (scenario, set, photos) = limb_lines_with_wrong_edges(true);
     let (camera, covariance) = pinhole_prior();
     let intrinsics = Intrinsics::Prior { camera, covariance };
     let start = perturbed(&scenario.truth, &set.cam_from_base);
@@ -469,5 +484,38 @@ fn limbs_on_wrong_edges_do_not_shrink_the_image_in_the_two_stage_refinement() {
             plain.variance_factor,
             plain.focal_scale
         );
+    }
+}
+
+#[test]
+fn the_run_refines_in_two_stages_only_a_refinement_that_ran_away() {
+    let (camera, covariance) = pinhole_prior();
+    let calibrated = legcal_lens::CalibratedCamera::new(camera, Some(covariance)).unwrap();
+    for wrong_edges in [true, false] {
+        let (scenario, set, photos) = limb_lines_with_wrong_edges(wrong_edges);
+        let refiner =
+            Refiner::of_legs(scenario.legs.clone(), &calibrated, IntrinsicsMode::Prior).unwrap();
+        let start = perturbed(&scenario.truth, &set.cam_from_base);
+        // The prior's start is tried only where the first two-stage attempt fails.
+        let (refined, note) =
+            refine_from_either(&refiner, &photos, ("the test's start", &start), &start).unwrap();
+        if wrong_edges {
+            let note = note.expect("a refinement that ran away is noted");
+            assert!(
+                note.contains("refined again in two stages")
+                    && note.ends_with("kept: the two stages from the test's start"),
+                "{note}"
+            );
+            let e = errors(&refined.params, &scenario.truth);
+            assert!(
+                e.iter().all(|v| v.abs() <= STAGED_TOLERANCE_M),
+                "errors {e:?} m; {note}"
+            );
+        } else {
+            // Nothing ran away: the plain refinement's result, untouched.
+            assert_eq!(note, None);
+            let plain = refiner.refine(&photos, &start).unwrap();
+            assert_eq!(refined.params, plain.params);
+        }
     }
 }

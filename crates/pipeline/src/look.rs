@@ -382,14 +382,15 @@ fn ran_away(result: &Result<Refined, RefineError>) -> bool {
 }
 
 /// The refinement from `start` (the four steps' estimate, or the first refinement's after the
-/// second look); when it runs away ([`ran_away`]), again in two stages
+/// second look); when it runs away (its limb residuals over the variance-factor gate, or no
+/// convergence), again in two stages
 /// (`Refiner::refine_staged`: the intrinsics held, then the chosen treatment with its first
 /// pass weighted) from `start`, then from the prior, until one passes the refinement's gates.
 /// Of all the attempts, the one with fewer failed gates is kept (then the smaller variance
 /// factor). Limbs on wrong edges can lead the plain first pass to shrink the image
 /// (`docs/math/refinement.md`, Robustness). Where the first attempt does not run away, it is
 /// the result, as before; the note says what was done otherwise, and which was kept.
-fn refine_from_either(
+pub fn refine_from_either(
     refiner: &Refiner,
     photos: &[Photo],
     (start_name, start): (&str, &Start),

@@ -66,6 +66,16 @@ impl Refiner {
         camera: &CalibratedCamera,
         mode: IntrinsicsMode,
     ) -> Result<Refiner, PipelineError> {
+        Refiner::of_legs(inputs.config.legs.geometry(), camera, mode)
+    }
+
+    /// The refiner of these legs with this camera (what [`Refiner::new`] takes from a
+    /// dataset's `i4.toml`).
+    pub fn of_legs(
+        legs: LegGeometry,
+        camera: &CalibratedCamera,
+        mode: IntrinsicsMode,
+    ) -> Result<Refiner, PipelineError> {
         let prior = match camera.covariance {
             None => Intrinsics::Fixed,
             Some(_) => Intrinsics::prior(camera).map_err(|e| {
@@ -76,7 +86,7 @@ impl Refiner {
         };
         let mode = mode.for_camera(camera);
         Ok(Refiner {
-            legs: inputs.config.legs.geometry(),
+            legs,
             focal_px: camera.camera.focal_px(),
             prior,
             mode,
