@@ -28,10 +28,11 @@ use std::path::PathBuf;
 use legcal_dataset::plan_config::PlanConfig;
 use legcal_dataset::{isometry_of, legs_csv, AxesFile, CameraFile, I4Config, TruthFile};
 use legcal_model::PARAM_NAMES;
+use legcal_pipeline::look::refine_from_either;
 use legcal_pipeline::record::RunParamsFile;
-use legcal_pipeline::record::VARIANCE_FACTOR_GATE;
+use legcal_pipeline::refinement::{IntrinsicsMode, Refiner};
 use legcal_plan::{check, tolerance_range, Setup};
-use legcal_refine::{photo_information, refine, refine_staged, Intrinsics, Options, Start};
+use legcal_refine::{photo_information, Intrinsics, Options, Start};
 use legcal_tests::errors;
 use nalgebra::{DMatrix, DVector};
 
@@ -129,10 +130,10 @@ fn measure(dir: &std::path::Path, file: &RunParamsFile, truth: &TruthFile) -> Op
     };
     // As `legcal run` does: in two stages where the plain refinement runs away (limbs on wrong
     // edges in axes.json lead its first pass even from the run's estimate).
-    let result = match refine(&photos, &start, &options) {
-        Ok(r) if r.variance_factor <= VARIANCE_FACTOR_GATE => r,
-        _ => refine_staged(&photos, &start, &options).ok()?,
-    };
+    let refiner =
+        Refiner::of_legs(config.legs.geometry(), &calibrated, IntrinsicsMode::Prior).ok()?;
+    let (result, _) =
+        refine_from_either(&refiner, &photos, ("the run's estimate", &start), &start).ok()?;
     let at = Start {
         params: result.params,
         cam_from_base: result.cam_from_base,

@@ -144,14 +144,7 @@ fn range_over_tolerance(setup: &Setup, rows: &[LegRow]) -> Result<Option<Toleran
     println!(
         "the std at the prior, and its range over {} mechanisms within [plan] prior_tolerance{}:",
         range.evaluated,
-        if range.failed > 0 {
-            format!(
-                " ({} left out: the photos could not be predicted there)",
-                range.failed
-            )
-        } else {
-            String::new()
-        }
+        range.left_out()
     );
     Ok(Some(range))
 }

@@ -320,14 +320,10 @@ pub fn identify_and_look_again(
         params: four.params,
         cam_from_base: four.cam_from_base,
     };
+    let prior = prior_of(inputs)?;
     let prior_start = Start {
-        params: inputs.config.prior,
-        cam_from_base: inputs
-            .config
-            .camera_prior
-            .as_ref()
-            .and_then(|c| c.cam_from_base())
-            .unwrap_or(four.cam_from_base),
+        params: prior.params,
+        cam_from_base: prior.cam_from_base,
     };
     let (first, start_note) = stages.time(observer, "refinement", || {
         refine_from_either(refiner, &photos, ("the four steps", &start), &prior_start).map_err(

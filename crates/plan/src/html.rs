@@ -100,14 +100,10 @@ pub fn page(page: &Page) -> String {
                 "<p>The std is predicted at the prior. The same photos (the same encoder readings) \
                  of a mechanism whose parameters are elsewhere within <code>prior_tolerance</code> \
                  ({}) show the plate elsewhere: the column gives the smallest and largest std over \
-                 the {} corners of that box and the prior{}.</p>",
+                 {} mechanisms, the corners of that box and the prior{}.</p>",
                 tolerance_in_words(&range.tolerance),
-                range.evaluated - 1 - range.failed.min(range.evaluated - 1),
-                if range.failed > 0 {
-                    format!(" ({} mechanisms left out: the photos could not be predicted there)", range.failed)
-                } else {
-                    String::new()
-                }
+                range.evaluated,
+                range.left_out()
             );
         }
         None => html.push_str(

@@ -480,6 +480,20 @@ pub struct ToleranceRange {
     pub failed: usize,
 }
 
+impl ToleranceRange {
+    /// ` (N left out: …)` when some mechanisms gave no bound, else nothing: to follow a
+    /// sentence about the range.
+    pub fn left_out(&self) -> String {
+        if self.failed == 0 {
+            return String::new();
+        }
+        format!(
+            " ({} left out: the photos give no bound there)",
+            self.failed
+        )
+    }
+}
+
 /// The std of the photos `rows` (`legs.csv` rows: encoder readings, which a mechanism other
 /// than the prior turns into other poses) at the prior and at every corner of the box
 /// `prior ± tolerance` (2ᵏ corners for k parameters with a tolerance): the bound depends on
