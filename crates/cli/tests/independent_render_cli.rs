@@ -2,11 +2,12 @@
 //! photos made by Mitsuba 3 (rough-plastic bars on a dark backdrop, two area lights, JPEG
 //! q 90; `docs/mitsuba.md`) of the sample's mechanism, with the true camera.
 //!
-//! What this asserts is what holds today: the bars a person sees are found and given to the
-//! right leg and side. The issue's accuracy criteria (lateral ≤ 0.05 mm RMS, in-plane
-//! direction ≤ 0.02° RMS, ≥ 95 % of the axes within 3σ) do not hold on these photos (lateral
-//! 0.84 mm, direction 0.048°, 57 % within 3σ, measured at this commit: the limb fit's model
-//! of the shading is legcal's own, `docs/benchmarks.md`); they are printed, not asserted.
+//! What this asserts is what holds today: the bars a person sees are found (issue 17's
+//! criterion, ≥ 98 %) and given to the right leg and side. The issue's accuracy criteria
+//! (lateral ≤ 0.05 mm RMS, in-plane direction ≤ 0.02° RMS, ≥ 95 % of the axes within 3σ) do
+//! not hold on these photos (lateral 0.80 mm, direction 0.043°, 61 % within 3σ, measured at
+//! this commit: the limb fit's model of the shading is legcal's own, `docs/benchmarks.md`);
+//! they are printed, not asserted.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failure should stop it loudly
 
@@ -14,9 +15,11 @@ mod common;
 
 use common::{legcal, text};
 
-/// Least share of the bars visible over ≥ 30 % of their length (both limbs) found: 96.2 %
-/// measured (the 6 missed are bars of legs seen edge-on in three photos).
-const FOUND_MIN: f64 = 0.95;
+/// Least share of the bars visible over ≥ 30 % of their length (both limbs) found, issue 17's
+/// criterion: 98.7 % measured (156 of 158; the two missed, one leg in legs/0013.jpg, have no
+/// profile fit; before the second look placed side-by-side bars that the search had put on
+/// one another where predicted, 96.2 %).
+const FOUND_MIN: f64 = 0.98;
 
 #[test]
 fn bars_in_physically_based_renders_are_found_and_given_to_their_leg_and_side() {

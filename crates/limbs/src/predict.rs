@@ -9,7 +9,7 @@ use crate::LimbsError;
 
 /// One place across a bar: its centre in the photo, the unit normal of the bar there (from the
 /// first limb to the second), and the half-width (px).
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Station {
     /// Distance along the axis from the upper sphere centre, m.
     pub s: f64,
