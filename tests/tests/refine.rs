@@ -117,6 +117,55 @@ fn exact_limb_lines_give_back_parameters_pose_and_nuisance() {
     }
 }
 
+/// Bars seen 7 % narrower than `i4.toml`'s radius says (the edge model's width bias on
+/// photos it did not render): the refinement with the widths free is exact, its
+/// `radius_of_widths_m` is the radius the limb lines were made with, and the axes' depth scale
+/// is their ratio; with limb lines of the configured radius the scale is 1.
+#[test]
+fn the_radius_the_widths_agree_with_scales_the_axes() {
+    let mut scenario = Scenario::paper_like();
+    scenario.noise = AxisNoise::NONE;
+    let set = generate(&scenario, 3).unwrap();
+    let configured = scenario.legs.bar_radius;
+    for radius in [0.93 * configured, configured] {
+        let mut made = synthesis(false);
+        made.radius_m = radius;
+        made.edge_bias_px = 0.0;
+        let photos = with_limb_lines(&set.photos, &made, &mut ChaCha8Rng::seed_from_u64(1));
+        let options = Options::new(scenario.legs.clone(), FOCAL_PX, Intrinsics::Free);
+        let refined = refine(
+            &photos,
+            &perturbed(&scenario.truth, &set.cam_from_base),
+            &options,
+        )
+        .unwrap();
+        let e = errors(&refined.params, &scenario.truth);
+        assert!(e.iter().all(|e| e.abs() < 1e-6), "{e:?}");
+        assert!(
+            (refined.radius_of_widths_m - radius).abs() < 1e-7,
+            "radius of the widths {} m, made with {radius} m",
+            refined.radius_of_widths_m
+        );
+        let scale = legcal_pipeline::look::axes_depth_scale(&refined);
+        assert!((scale - radius / configured).abs() < 1e-5, "scale {scale}");
+        // The axes scaled about the optical centre: points and their covariance, not the
+        // directions.
+        let mut scaled = photos.clone();
+        legcal_pipeline::look::scale_depths(&mut scaled, 0.9);
+        let (before, after) = (&photos[0].bars[0], &scaled[0].bars[0]);
+        assert!(
+            (after.axis_in_cam.point.coords - before.axis_in_cam.point.coords * 0.9).norm() < 1e-15
+        );
+        assert_eq!(after.axis_in_cam.dir, before.axis_in_cam.dir);
+        {
+            let (b, a) = (before.cov.unwrap(), after.cov.unwrap());
+            assert!((a[(4, 4)] - 0.81 * b[(4, 4)]).abs() <= 1e-12 * b[(4, 4)].abs());
+            assert!((a[(1, 4)] - 0.9 * b[(1, 4)]).abs() <= 1e-12 * b[(1, 4)].abs());
+            assert_eq!(a[(1, 1)], b[(1, 1)]);
+        }
+    }
+}
+
 /// Trials of the honesty check (fixed seeds: deterministic).
 const TRIALS: u64 = 40;
 /// Accepted range of RMS(error / reported std) per parameter: with 40 trials the RMS of 40

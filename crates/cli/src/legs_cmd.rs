@@ -94,10 +94,17 @@ pub fn run(args: &Args, ui: &Ui) -> Result<Outcome> {
                     look.improved.len()
                 ));
             }
-            let factor = legcal_pipeline::look::axes_covariance_scale(&identified.refined);
+            let factor = look::axes_covariance_scale(&identified.refined);
             scale_covariances(&mut measured.photos, factor);
             ui.info(format_args!(
                 "covariances scaled by {factor:.2}: the limb lines' a-posteriori variance factor against the refined mechanism, widths modelled"
+            ));
+            let depth = look::axes_depth_scale(&identified.refined);
+            look::scale_depths(&mut measured.photos, depth);
+            ui.info(format_args!(
+                "axes scaled by {depth:.4} about the optical centre: the bars' widths agree with the refined mechanism for a radius of {:.3} mm (i4.toml: {:.3} mm)",
+                identified.refined.radius_of_widths_m * 1e3,
+                identified.refined.radius_m * 1e3
             ));
         }
         Err(e) => ui.info(format_args!("note: no second look at the photos and no a-posteriori covariance scale (the first look does not identify the robot: {e})")),

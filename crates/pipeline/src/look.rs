@@ -596,10 +596,50 @@ pub fn axes_covariance_scale(refined: &Refined) -> f64 {
     }
 }
 
-/// The photos with their covariances scaled by [`axes_covariance_scale`], so that
-/// `axes.json`'s axes can be used on their own (e.g. by `legcal identify`).
+/// The factors [`axes_depth_scale`] keeps: outside them the widths and the refined mechanism
+/// disagree by more than an edge model's bias (a bar seen 1 px narrower at 8 px is 0.875),
+/// and the axes are left as measured.
+pub const DEPTH_SCALE_RANGE: std::ops::RangeInclusive<f64> = 0.5..=2.0;
+
+/// The factor the bars' axes are scaled by about the optical centre: the radius the bars'
+/// apparent widths agree with against the refined mechanism over the radius they were
+/// measured with (`Refined::radius_of_widths_m` over `radius_m`). An axis's closed form puts
+/// its point at a distance proportional to the radius over the apparent width, so an edge
+/// model that sees every bar narrower than it is puts every axis farther by the same factor.
+/// 1 where the factor is unknown or outside [`DEPTH_SCALE_RANGE`].
+pub fn axes_depth_scale(refined: &Refined) -> f64 {
+    let factor = refined.radius_of_widths_m / refined.radius_m;
+    if factor.is_finite() && DEPTH_SCALE_RANGE.contains(&factor) {
+        factor
+    } else {
+        1.0
+    }
+}
+
+/// Scales every bar's axis about the optical centre by `factor`: its point, and its
+/// covariance's point rows and columns (the direction is unchanged). The limb lines stay as
+/// measured.
+pub fn scale_depths(photos: &mut [Photo], factor: f64) {
+    for bar in photos.iter_mut().flat_map(|p| p.bars.iter_mut()) {
+        bar.axis_in_cam.point.coords *= factor;
+        if let Some(cov) = bar.cov.as_mut() {
+            for i in 0..6 {
+                for j in 0..6 {
+                    let rows = if i >= 3 { factor } else { 1.0 };
+                    let columns = if j >= 3 { factor } else { 1.0 };
+                    cov[(i, j)] *= rows * columns;
+                }
+            }
+        }
+    }
+}
+
+/// The photos as `axes.json` has them after a refinement, so that its axes can be used on
+/// their own (e.g. by `legcal identify`): the covariances scaled by
+/// [`axes_covariance_scale`], the axes by [`axes_depth_scale`].
 pub fn scaled_photos(photos: &[Photo], refined: &Refined) -> Vec<Photo> {
     let mut scaled = photos.to_vec();
     scale_covariances(&mut scaled, axes_covariance_scale(refined));
+    scale_depths(&mut scaled, axes_depth_scale(refined));
     scaled
 }
