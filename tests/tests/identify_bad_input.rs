@@ -161,6 +161,23 @@ fn a_side_seen_once_in_a_group_is_an_error_naming_the_photos() {
         message.contains("side +1 bar is seen in 1") && message.contains("legs/0016.png"),
         "{message}"
     );
+    // With the legs' geometry the other bar would do; seen once too, the error counts both.
+    for photo in set
+        .photos
+        .iter_mut()
+        .filter(|p| p.set == PoseSet::Lock(3))
+        .skip(1)
+    {
+        photo.bars.retain(|b| b.bar.leg != 3);
+    }
+    let legs = Scenario::paper_like().legs;
+    let message = plan_with_legs(&set.photos, Some(&legs))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message.contains("side +1 bar is seen in 1 of its photos and its other bar in 1"),
+        "{message}"
+    );
 }
 
 #[test]

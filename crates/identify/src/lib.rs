@@ -63,7 +63,7 @@ pub enum IdentifyError {
         positions: usize,
     },
     /// A bar of the locked leg is seen in fewer than 2 photos of its lock group.
-    #[error("actuator {actuator} locked at q{actuator} = {q_locked:.6} m: leg {actuator}'s side {side} bar is seen in {seen} of its photos ({}), step 1 needs at least 2", images.join(", "))]
+    #[error("actuator {actuator} locked at q{actuator} = {q_locked:.6} m: leg {actuator}'s side {side} bar is seen in {seen} of its photos and its other bar in {other_seen} ({}), step 1 needs at least 2 (of this bar, or, with i4.toml's bar spacing, of either): take more photos with actuator {actuator} locked and leg {actuator} in view", images.join(", "))]
     TooFewBarsInGroup {
         /// The actuator (and leg), 1-based.
         actuator: usize,
@@ -73,6 +73,8 @@ pub enum IdentifyError {
         side: Side,
         /// In how many of the group's photos the bar is seen.
         seen: usize,
+        /// In how many the other bar of the leg is seen.
+        other_seen: usize,
         /// The group's photos.
         images: Vec<String>,
     },

@@ -212,6 +212,7 @@ pub fn plan_with_legs(
                     q_locked: group.q_locked,
                     side,
                     seen: seen_by(side),
+                    other_seen: seen_by(other),
                     images: group
                         .photos
                         .iter()

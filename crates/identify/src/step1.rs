@@ -253,6 +253,13 @@ fn group_centre(
             condition,
         });
     }
+    let seen_in = |side: Side| {
+        group
+            .photos
+            .iter()
+            .filter(|&&i| photos[i].bar(leg, side).is_some())
+            .count()
+    };
     let centre = match side_points.as_slice() {
         [(_, a), (_, b)] => GroupCentre::Both(Point3::from((a.coords + b.coords) / 2.0)),
         [(side, p)] => GroupCentre::One(*side, *p),
@@ -262,11 +269,8 @@ fn group_centre(
                 actuator: leg + 1,
                 q_locked: group.q_locked,
                 side: Side::Plus,
-                seen: group
-                    .photos
-                    .iter()
-                    .filter(|&&i| photos[i].bar(leg, Side::Plus).is_some())
-                    .count(),
+                seen: seen_in(Side::Plus),
+                other_seen: seen_in(Side::Minus),
                 images,
             })
         }

@@ -72,8 +72,8 @@ pub enum PipelineError {
     PoseSets {
         /// legs.csv.
         path: PathBuf,
-        /// What is wrong with the sets.
-        error: IdentifyError,
+        /// What is wrong with the sets (boxed: the largest of the errors).
+        error: Box<IdentifyError>,
     },
     /// No bar in any photo.
     #[error("no bar was found in any of the {photos} photos of {}; check the camera calibration, [camera_prior] in i4.toml, and the overlays (--overlays)", dataset.display())]
@@ -245,7 +245,7 @@ impl Inputs {
             .collect();
         lock_groups(&readings).map_err(|error| PipelineError::PoseSets {
             path: self.dataset.join("legs.csv"),
-            error,
+            error: Box::new(error),
         })?;
         Ok(())
     }
