@@ -1,16 +1,18 @@
 //! Board corners in each photo.
 //!
-//! On a photo of at least [`HALF_SIZE_FIRST_PX`] px on its short side, first a search on the
-//! photo shrunk to half size: `findChessboardCornersSB`, then the classic
-//! `findChessboardCorners` (adaptive threshold, normalised image); otherwise, or where neither
-//! finds the board, the classic detector at full size. The corners found are refined at full
-//! size by `cornerSubPix` with a window sized to the photo's own corner spacing: the half-size
-//! is `clamp(round(WINDOW_FRACTION · s), 2, 15)` px with `s` the smallest distance between
-//! neighbouring corners, so that the window never reaches a neighbouring corner (a rotated board
-//! brings one within `s/√2` in the window's square norm). A fixed 11×11 half-window spoils
-//! close-spaced views. Where all these fail, the exhaustive `findChessboardCornersSB` (sub-pixel
-//! by itself) is tried at full size. A search in a part of a photo ([`detect_in_region`]) that is
-//! not `exhaustive` uses the classic detector alone.
+//! On a photo of at least [`HALF_SIZE_FIRST_PX`] px on its short side, the board is first
+//! searched on the photo shrunk to half size: `findChessboardCornersSB`, then the classic
+//! `findChessboardCorners` (adaptive threshold, normalised image). Where neither finds it, or on
+//! a smaller photo: the exhaustive `findChessboardCornersSB` at full size, then the classic
+//! detector at full size on the photo slightly blurred (noise makes its search slow). A search
+//! in a part of a photo ([`detect_in_region`]) that is not `exhaustive` uses the classic
+//! detector alone (at half size first on a large part, then at full size).
+//!
+//! Every detector's corners are refined at full size by `cornerSubPix` with a window sized to
+//! the photo's own corner spacing: the half-size is `clamp(round(WINDOW_FRACTION · s), 2, 15)`
+//! px with `s` the smallest distance between neighbouring corners, so that the window never
+//! reaches a neighbouring corner (a rotated board brings one within `s/√2` in the window's
+//! square norm). A fixed 11×11 half-window spoils close-spaced views.
 //!
 //! Truncated JPEGs (no end-of-image marker) are refused before decoding: OpenCV decodes them
 //! into a partly grey image with only a warning.
@@ -27,8 +29,9 @@ pub const CLASSIC_DETECTOR: &str = "findChessboardCorners+cornerSubPix";
 /// [`Detection::detector`] of `findChessboardCornersSB` at half size and `cornerSubPix` at full
 /// size.
 pub const SB_AT_HALF_SIZE_DETECTOR: &str = "findChessboardCornersSB(half size)+cornerSubPix";
-/// [`Detection::detector`] of `findChessboardCornersSB` (exhaustive) at full size.
-pub const SB_DETECTOR: &str = "findChessboardCornersSB";
+/// [`Detection::detector`] of `findChessboardCornersSB` (exhaustive) at full size and
+/// `cornerSubPix`.
+pub const SB_DETECTOR: &str = "findChessboardCornersSB+cornerSubPix";
 
 /// Sub-pixel half-window as a fraction of the smallest corner spacing.
 pub const WINDOW_FRACTION: f64 = 0.35;
@@ -120,7 +123,7 @@ pub struct Detection {
     pub ids: Vec<usize>,
     /// Smallest distance between neighbouring corners, px.
     pub spacing_px: f64,
-    /// Half-size of the sub-pixel window used, px (0 for the SB detector).
+    /// Half-size of the sub-pixel window used, px.
     pub window_half_px: i32,
     /// Which detector found them: [`CLASSIC_DETECTOR`], [`SB_AT_HALF_SIZE_DETECTOR`],
     /// [`SB_DETECTOR`] or `aruco::interpolateCornersCharuco+cornerSubPix`.
@@ -328,6 +331,29 @@ fn half_size(grey: &Mat) -> Result<Option<Mat>, String> {
     Ok(Some(half))
 }
 
+/// The blur (px, a Gaussian's σ) of the photo the classic detector searches at full size in
+/// the camera stage ([`detect_in_grey`]).
+pub const CLASSIC_FULL_SIZE_BLUR_PX: f64 = 1.0;
+
+/// `grey` blurred by [`CLASSIC_FULL_SIZE_BLUR_PX`]: the classic detector's search for quads
+/// costs most on pixel noise, which thresholding breaks into many small contours (a blurred,
+/// noisy Mitsuba board at 1024×768 where it finds none: 63 s, 7.7 s smoothed; one where it
+/// finds the board: 8 s, 0.8 s smoothed, both under load 4). Its corners are refined on the
+/// photo itself.
+fn smoothed(grey: &Mat) -> Result<Mat, String> {
+    let mut out = Mat::default();
+    imgproc::gaussian_blur(
+        grey,
+        &mut out,
+        Size::new(0, 0),
+        CLASSIC_FULL_SIZE_BLUR_PX,
+        CLASSIC_FULL_SIZE_BLUR_PX,
+        opencv::core::BORDER_REPLICATE,
+    )
+    .map_err(|e| e.message)?;
+    Ok(out)
+}
+
 /// Corners found on the [`half_size`] image in the full-size image's pixel coordinates: half-size
 /// pixel i covers full-size pixels 2i and 2i + 1, so its centre is at 2i + 0.5.
 fn from_half_size(corners: &Vector<Point2f>) -> Vector<Point2f> {
@@ -406,11 +432,17 @@ pub(crate) fn refine_corners(
 ///
 /// 1. on a photo of at least [`HALF_SIZE_FIRST_PX`], at half size: `findChessboardCornersSB`
 ///    if `exhaustive` ([`sb_at_half_size`]), then the classic detector;
-/// 2. the classic detector at full size;
-/// 3. if `exhaustive`, `findChessboardCornersSB` at full size (exhaustive, its own sub-pixel
-///    accuracy).
+/// 2. if `exhaustive`, the exhaustive `findChessboardCornersSB` at full size, then the classic
+///    detector at full size on the photo [`smoothed`];
+/// 3. else the classic detector at full size.
 ///
-/// Corners from 1 or 2 are refined with `cornerSubPix` at full size.
+/// Every detector's corners are refined with `cornerSubPix` at full size. At full size the
+/// exhaustive search comes before the classic detector: on a noisy photo the classic
+/// detector's search takes a minute where it fails (63 s for a blurred, noisy Mitsuba board at
+/// 1024×768, under load 4, where the exhaustive search found it in 1.1 s). The exhaustive
+/// search's own sub-pixel corners (`CALIB_CB_ACCURACY`) were worse than `cornerSubPix`'s on a
+/// blurred JPEG board (0.69 px RMS, worst 2.39 px, against 0.41 px from the classic detector's
+/// corners refined), so its corners are refined the same way.
 fn detect_in_grey(
     path: &Path,
     grey: &Mat,
@@ -420,8 +452,8 @@ fn detect_in_grey(
     if let Some(charuco) = &board.charuco {
         return crate::charuco::detect(path, grey, board, charuco);
     }
-    let size = (grey.cols() as u32, grey.rows() as u32);
     let pattern = Size::new(board.cols as i32, board.rows as i32);
+    let complete = |c: &Vector<Point2f>| c.len() == board.corner_count();
     let mut seeded: Option<(Vector<Point2f>, &'static str)> = None;
     if let Some(half) = half_size(grey)? {
         if exhaustive {
@@ -432,62 +464,74 @@ fn detect_in_grey(
             seeded = classic(&half, pattern)?.map(|c| (from_half_size(&c), CLASSIC_DETECTOR));
         }
     }
-    if seeded.is_none() {
-        seeded = classic(grey, pattern)?.map(|c| (c, CLASSIC_DETECTOR));
-    }
-    let to_vectors = |c: &Vector<Point2f>| -> Vec<Vector2<f64>> {
-        c.iter()
-            .map(|p| Vector2::new(p.x as f64, p.y as f64))
-            .collect()
-    };
-    let all_ids: Vec<usize> = (0..board.corner_count()).collect();
-    if let Some((mut found_corners, detector)) =
-        seeded.filter(|(c, _)| c.len() == board.corner_count())
-    {
-        let spacing_px = smallest_spacing(&to_vectors(&found_corners), &all_ids, board);
-        let half = ((WINDOW_FRACTION * spacing_px).round() as i32)
-            .clamp(MIN_WINDOW_HALF_PX, MAX_WINDOW_HALF_PX);
-        refine_corners(grey, &mut found_corners, half)?;
-        return Ok(DetectionOutcome::Found(Detection {
-            image: path.to_path_buf(),
-            size,
-            corners: to_vectors(&found_corners),
-            ids: all_ids,
-            spacing_px,
-            window_half_px: half,
-            detector,
-        }));
+    if seeded.as_ref().is_some_and(|(c, _)| complete(c)) {
+        return refined(path, grey, board, seeded);
     }
     if !exhaustive {
-        return Ok(DetectionOutcome::NotFound {
-            image: path.to_path_buf(),
-            size,
-        });
+        return refined(
+            path,
+            grey,
+            board,
+            classic(grey, pattern)?.map(|c| (c, CLASSIC_DETECTOR)),
+        );
     }
     let mut sb_corners: Vector<Point2f> = Vector::new();
     let found = calib3d::find_chessboard_corners_sb(
         grey,
         pattern,
         &mut sb_corners,
-        calib3d::CALIB_CB_EXHAUSTIVE | calib3d::CALIB_CB_ACCURACY,
+        calib3d::CALIB_CB_EXHAUSTIVE,
     )
     .map_err(|e| e.message)?;
-    if found && sb_corners.len() == board.corner_count() {
-        let corners = to_vectors(&sb_corners);
-        return Ok(DetectionOutcome::Found(Detection {
+    if found && complete(&sb_corners) {
+        return refined(path, grey, board, Some((sb_corners, SB_DETECTOR)));
+    }
+    refined(
+        path,
+        grey,
+        board,
+        classic(&smoothed(grey)?, pattern)?.map(|c| (c, CLASSIC_DETECTOR)),
+    )
+}
+
+/// Corners as `f64` vectors.
+fn to_vectors(corners: &Vector<Point2f>) -> Vec<Vector2<f64>> {
+    corners
+        .iter()
+        .map(|p| Vector2::new(p.x as f64, p.y as f64))
+        .collect()
+}
+
+/// The detection of `seeded` corners (every corner of the board, else not found) refined with
+/// `cornerSubPix` on `grey` in a window sized to their spacing.
+fn refined(
+    path: &Path,
+    grey: &Mat,
+    board: &BoardSpec,
+    seeded: Option<(Vector<Point2f>, &'static str)>,
+) -> Result<DetectionOutcome, String> {
+    let size = (grey.cols() as u32, grey.rows() as u32);
+    let Some((mut corners, detector)) = seeded.filter(|(c, _)| c.len() == board.corner_count())
+    else {
+        return Ok(DetectionOutcome::NotFound {
             image: path.to_path_buf(),
             size,
-            spacing_px: smallest_spacing(&corners, &all_ids, board),
-            corners,
-            ids: all_ids,
-            window_half_px: 0,
-            detector: SB_DETECTOR,
-        }));
-    }
-    Ok(DetectionOutcome::NotFound {
+        });
+    };
+    let all_ids: Vec<usize> = (0..board.corner_count()).collect();
+    let spacing_px = smallest_spacing(&to_vectors(&corners), &all_ids, board);
+    let half = ((WINDOW_FRACTION * spacing_px).round() as i32)
+        .clamp(MIN_WINDOW_HALF_PX, MAX_WINDOW_HALF_PX);
+    refine_corners(grey, &mut corners, half)?;
+    Ok(DetectionOutcome::Found(Detection {
         image: path.to_path_buf(),
         size,
-    })
+        corners: to_vectors(&corners),
+        ids: all_ids,
+        spacing_px,
+        window_half_px: half,
+        detector,
+    }))
 }
 
 /// Detects the board in every photo, in parallel; `progress` is called once per photo done.
