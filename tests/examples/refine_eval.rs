@@ -1,6 +1,9 @@
 //! The four steps and the refinement on a measured `axes.json`, against `truth.json`.
 //!
 //! `cargo run --release -p legcal-tests --example refine_eval -- DATASET AXES.json CAMERA.json`
+//!
+//! `MODELLED=1`: the widths modelled (an effective radius and an edge bias) instead of free;
+//! with `NOBIAS=1` too, the radius alone.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // benchmark code: a failure should stop it loudly
 
@@ -33,7 +36,11 @@ fn main() {
     ];
     let e4 = errors(&four.params, &truth.params);
     for (name, intrinsics) in modes {
-        let options = Options::new(config.legs.geometry(), focal, intrinsics);
+        let mut options = Options::new(config.legs.geometry(), focal, intrinsics);
+        if std::env::var("MODELLED").is_ok() {
+            options.widths = legcal_refine::Widths::Modelled;
+            options.estimate_edge_bias = std::env::var("NOBIAS").is_err();
+        }
         let t = std::time::Instant::now();
         let refined = refine(
             &photos,
