@@ -5,6 +5,9 @@
 #   (b) bright-textured         strongly textured bright floor, rough-plastic bars
 #   (c) metal-blur1.3-jpeg90    rough aluminium bars, Gaussian PSF σ 1.3 px, JPEG q 90
 #   (d) blur2-noise3-clutter    (b)'s renders (the sample's clutter: 6 boxes and cables) through PSF σ 2 px and 3× the sample's noise
+#   (b') bright-textured-lit, (d') blur2-noise3-clutter-lit: (b) and (d) with a large even
+#       panel over the camera and the leg photos exposed for their floor (median grey 110; in
+#       (b) and (d) the floor falls off from one panel and its median is 38)
 # Each: the sample's 40 leg poses (seed 1) and 26 board photos, 1024×768, the sample's lens
 # (LEGS=1-3,6-8,… and BOARDS=1-13 render a subset, by row of legs.csv and board number).
 # Then `legcal legs` with the true camera (truth.json's, zero std), evaluated against
@@ -22,7 +25,7 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 out=${1:-$root/target/mitsuba-sets}
 target=${CARGO_TARGET_DIR:-$root/target}
-styles=${STYLES:-"dark-plastic bright-textured metal-blur1.3-jpeg90 blur2-noise3-clutter"}
+styles=${STYLES:-"dark-plastic bright-textured metal-blur1.3-jpeg90 blur2-noise3-clutter bright-textured-lit blur2-noise3-clutter-lit"}
 mkdir -p "$out"
 
 "$root/scripts/setup-mitsuba.sh"

@@ -55,6 +55,12 @@ class Style:
     max_depth: int = 2  # 2: direct light only (emitter_samples shadow rays per sample, little noise);
     # 3 or more: Mitsuba's path tracer with indirect light (the floor lights the bars from below), noisier
     emitter_samples: int = 4  # shadow rays per camera sample of the direct integrator
+    # studio: the two panels and the dim room of lights(); overhead: those and a large even
+    # panel above the camera that floods the backdrop (a lab lit for a bright floor)
+    lighting: str = "studio"
+    # > 0: the leg photos' exposure puts their median grey level (the floor, most of the photo)
+    # here, instead of their 99.9th percentile at white_level (held down by joints' highlights)
+    floor_level: float = 0.0
 
 
 STYLES = {
@@ -64,6 +70,19 @@ STYLES = {
     # The linear renders of bright-textured (same bars and floor), a blurrier, noisier sensor.
     "blur2-noise3-clutter": Style(
         bars="plastic", floor="textured", blur_sigma_px=2.0, electrons_per_level=100.0 / 9.0, read_noise=3.0
+    ),
+    # bright-textured and blur2-noise3-clutter lit and exposed for their floor: there the floor
+    # falls off to the left from one panel and the exposure is set by the highlights, so the
+    # floor's median grey is 38 and the bars are as bright as it (docs/mitsuba.md).
+    "bright-textured-lit": Style(bars="plastic", floor="textured", lighting="overhead", floor_level=110.0),
+    "blur2-noise3-clutter-lit": Style(
+        bars="plastic",
+        floor="textured",
+        lighting="overhead",
+        floor_level=110.0,
+        blur_sigma_px=2.0,
+        electrons_per_level=100.0 / 9.0,
+        read_noise=3.0,
     ),
     "glossy-bright": Style(bars="glossy", floor="bright"),
     "metal-textured-jpeg90": Style(bars="metal", floor="textured", jpeg_quality=90),
@@ -218,12 +237,23 @@ def shape_dict(record, bsdf):
     raise ValueError(kind)
 
 
-def lights():
+def lights(style):
     """Two area lights of our own, camera frame (x right, y down, z forward), neither in view: a
     softbox (60 cm) up-left of the camera, warm, and a larger cool panel (1 m) low on the right
-    that floods the floor and grazes the bars; plus a dim room."""
+    that floods the floor and grazes the bars; plus a dim room. With `style.lighting` overhead,
+    also a 2 m panel 1.2 m above the camera aimed at the backdrop, which it lights evenly."""
     T = mi.ScalarTransform4f
+    extra = {}
+    if style.lighting == "overhead":
+        extra["overhead"] = {
+            "type": "rectangle",
+            "to_world": T().look_at(origin=[0.0, -1.2, 0.0], target=[0.0, 0.2, 2.35], up=[0, 0, 1]) @ T().scale(1.0),
+            "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [6.0, 6.0, 6.0]}},
+        }
+    elif style.lighting != "studio":
+        raise ValueError(f"lighting {style.lighting!r}: studio or overhead")
     return {
+        **extra,
         "key": {
             "type": "rectangle",
             "to_world": T().look_at(origin=[-0.55, -0.35, -0.15], target=[0.0, 0.0, 1.6], up=[0, -1, 0]) @ T().scale(0.3),
@@ -256,7 +286,7 @@ def scene_dict(scene, style, pinhole, spp, seed, floor_bitmap, textures):
             else {"type": "path", "max_depth": style.max_depth, "hide_emitters": True}
         ),
         "sensor": camera_path.mitsuba_sensor(mi, pinhole, spp, seed),
-        **lights(),
+        **lights(style),
         **objects,
     }
 
@@ -408,6 +438,8 @@ def main():
         # What the linear image depends on: photos that agree on it (the board photos of sets
         # that differ in the leg photos' style or the sensor only) are rendered once.
         looks = {"bars": style.bars, "floor": style.floor} if kind == "legs" else {}
+        if style.lighting != "studio":  # (the studio's photos keep their cache keys)
+            looks["lighting"] = style.lighting
         key = hashlib.sha256(
             json.dumps([scene, looks, style.spp, style.zoom, style.max_depth, style.emitter_samples, render_seed, args.variant, mi.__version__, CACHE_VERSION]).encode()
         ).hexdigest()[:20]
@@ -426,7 +458,10 @@ def main():
                 os.replace(cached + ".tmp.npy", cached)
             linear = linear.astype(np.float32).astype(np.float64)
         if kind not in gains:  # one exposure per kind of photo, from its first photo
-            gains[kind] = style.white_level / max(np.percentile(linear, 99.9), 1e-9)
+            if kind == "legs" and style.floor_level > 0:
+                gains[kind] = style.floor_level / max(np.median(linear), 1e-9)
+            else:
+                gains[kind] = style.white_level / max(np.percentile(linear, 99.9), 1e-9)
         pixels = sensor(linear, style, camera, gains[kind], np.random.default_rng([args.seed, 3, index]))
         write_image(os.path.join(staging, renamed(image, style.jpeg_quality)), pixels, style.jpeg_quality)
         timings.append(time.time() - start)
