@@ -200,7 +200,8 @@ impl RunResult {
     }
 
     /// `axes.json`: the bars as the limb stage finally gave them, their covariances scaled by
-    /// the limb lines' a-posteriori variance factor so that they can be used on their own.
+    /// the limb lines' a-posteriori variance factor and their depths by the radius their widths
+    /// agree with ([`scaled_photos`]), so that they can be used on their own.
     pub fn axes_file(&self) -> AxesFile {
         AxesFile::from_photos(
             &scaled_photos(&self.measured.photos, self.refined()),
@@ -418,10 +419,12 @@ fn nuisance_line(refined: &Refined) -> String {
                 (offsets.iter().map(|o| v(o).powi(2)).sum::<f64>() / n).sqrt()
             };
             format!(
-                "bar widths free: edge offsets mean {mean:+.3} px, RMS {:.3} px, taper RMS {:.3} px over {} bars",
+                "bar widths free: edge offsets mean {mean:+.3} px, RMS {:.3} px, taper RMS {:.3} px over {} bars, the radius they agree with {:.3} mm (axes.json's depths ×{:.4})",
                 rms(&|o| o.offset_px),
                 rms(&|o| o.taper_px),
-                offsets.len()
+                offsets.len(),
+                refined.radius_of_widths_m * 1e3,
+                crate::look::axes_depth_scale(refined)
             )
         }
         Widths::Modelled => format!(
