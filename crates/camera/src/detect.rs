@@ -2,9 +2,10 @@
 //!
 //! On a photo of at least [`HALF_SIZE_FIRST_PX`] px on its short side, the board is first
 //! searched on the photo shrunk to half size: `findChessboardCornersSB`, then the classic
-//! `findChessboardCorners` (adaptive threshold, normalised image). Where neither finds it, or on
-//! a smaller photo: the exhaustive `findChessboardCornersSB` at full size, then the classic
-//! detector at full size on the photo slightly blurred (noise makes its search slow). A search
+//! `findChessboardCorners` (adaptive threshold, normalised image). Where neither finds it: the
+//! exhaustive `findChessboardCornersSB` at full size, then the classic detector at full size on
+//! the photo slightly blurred (noise makes its search slow). On a smaller photo: the classic
+//! detector at full size, then the exhaustive `findChessboardCornersSB`. A search
 //! in a part of a photo ([`detect_in_region`]) that is not `exhaustive` uses the classic
 //! detector alone (at half size first on a large part, then at full size).
 //!
@@ -26,6 +27,9 @@ use rayon::prelude::*;
 
 /// [`Detection::detector`] of the classic detector (at half or full size) and `cornerSubPix`.
 pub const CLASSIC_DETECTOR: &str = "findChessboardCorners+cornerSubPix";
+/// [`Detection::detector`] of the classic detector on the photo [`smoothed`] and `cornerSubPix`
+/// on the photo itself.
+pub const CLASSIC_SMOOTHED_DETECTOR: &str = "findChessboardCorners(smoothed)+cornerSubPix";
 /// [`Detection::detector`] of `findChessboardCornersSB` at half size and `cornerSubPix` at full
 /// size.
 pub const SB_AT_HALF_SIZE_DETECTOR: &str = "findChessboardCornersSB(half size)+cornerSubPix";
@@ -225,9 +229,8 @@ pub(crate) fn smallest_spacing(corners: &[Vector2<f64>], ids: &[usize], board: &
     smallest
 }
 
-/// The corners of `board` in the photo at `path`: `findChessboardCornersSB` at half size or
-/// `findChessboardCorners`, with `cornerSubPix`, else the exhaustive `findChessboardCornersSB`
-/// (module documentation).
+/// The corners of `board` in the photo at `path`, by the first detector of [`detect_in_grey`]'s
+/// order that finds the whole board (module documentation).
 pub fn detect_one(path: &Path, board: &BoardSpec) -> DetectionOutcome {
     match detect_inner(path, board) {
         Ok(outcome) => outcome,
@@ -432,12 +435,13 @@ pub(crate) fn refine_corners(
 ///
 /// 1. on a photo of at least [`HALF_SIZE_FIRST_PX`], at half size: `findChessboardCornersSB`
 ///    if `exhaustive` ([`sb_at_half_size`]), then the classic detector;
-/// 2. if `exhaustive`, the exhaustive `findChessboardCornersSB` at full size, then the classic
-///    detector at full size on the photo [`smoothed`];
+/// 2. if `exhaustive`, on a photo searched at half size: the exhaustive
+///    `findChessboardCornersSB` at full size, then the classic detector at full size on the
+///    photo [`smoothed`]; on a smaller one: the classic detector, then the exhaustive search;
 /// 3. else the classic detector at full size.
 ///
-/// Every detector's corners are refined with `cornerSubPix` at full size. At full size the
-/// exhaustive search comes before the classic detector: on a noisy photo the classic
+/// Every detector's corners are refined with `cornerSubPix` at full size. Where the half-size
+/// search failed, the exhaustive search comes before the classic detector: on a noisy photo the classic
 /// detector's search takes a minute where it fails (63 s for a blurred, noisy Mitsuba board at
 /// 1024×768, under load 4, where the exhaustive search found it in 1.1 s). The exhaustive
 /// search's own sub-pixel corners (`CALIB_CB_ACCURACY`) were worse than `cornerSubPix`'s on a
@@ -455,25 +459,27 @@ fn detect_in_grey(
     let pattern = Size::new(board.cols as i32, board.rows as i32);
     let complete = |c: &Vector<Point2f>| c.len() == board.corner_count();
     let mut seeded: Option<(Vector<Point2f>, &'static str)> = None;
-    if let Some(half) = half_size(grey)? {
+    let half = half_size(grey)?;
+    if let Some(half) = &half {
         if exhaustive {
-            seeded = sb_at_half_size(&half, pattern)?
+            seeded = sb_at_half_size(half, pattern)?
                 .map(|c| (from_half_size(&c), SB_AT_HALF_SIZE_DETECTOR));
         }
         if seeded.is_none() {
-            seeded = classic(&half, pattern)?.map(|c| (from_half_size(&c), CLASSIC_DETECTOR));
+            seeded = classic(half, pattern)?.map(|c| (from_half_size(&c), CLASSIC_DETECTOR));
         }
     }
     if seeded.as_ref().is_some_and(|(c, _)| complete(c)) {
         return refined(path, grey, board, seeded);
     }
-    if !exhaustive {
-        return refined(
-            path,
-            grey,
-            board,
-            classic(grey, pattern)?.map(|c| (c, CLASSIC_DETECTOR)),
-        );
+    // A photo too small for the half-size search: the classic detector is cheap there (0.01 s
+    // a 640×480 photo, where the exhaustive search takes 0.17 s and misses 3 of OpenCV's 13
+    // real photos).
+    if !exhaustive || half.is_none() {
+        let classic = classic(grey, pattern)?.map(|c| (c, CLASSIC_DETECTOR));
+        if !exhaustive || classic.as_ref().is_some_and(|(c, _)| complete(c)) {
+            return refined(path, grey, board, classic);
+        }
     }
     let mut sb_corners: Vector<Point2f> = Vector::new();
     let found = calib3d::find_chessboard_corners_sb(
@@ -486,11 +492,14 @@ fn detect_in_grey(
     if found && complete(&sb_corners) {
         return refined(path, grey, board, Some((sb_corners, SB_DETECTOR)));
     }
+    if half.is_none() {
+        return refined(path, grey, board, None);
+    }
     refined(
         path,
         grey,
         board,
-        classic(&smoothed(grey)?, pattern)?.map(|c| (c, CLASSIC_DETECTOR)),
+        classic(&smoothed(grey)?, pattern)?.map(|c| (c, CLASSIC_SMOOTHED_DETECTOR)),
     )
 }
 
