@@ -75,8 +75,8 @@ fn main() {
             true_normals.insert(key, normals);
         }
     }
-    // Each measured limb's error, by (photo, bar, limb), the limbs in the truth's order.
-    let mut errors_of: BTreeMap<(usize, usize, usize), [Option<LimbError>; 2]> = BTreeMap::new();
+    // Each measured bar's limbs' errors, by (photo, bar), the limbs in the truth's order.
+    let mut errors_of: BTreeMap<(usize, usize), [Option<LimbError>; 2]> = BTreeMap::new();
     for (p, photo) in photos.iter().enumerate() {
         for (b, bar) in photo.bars.iter().enumerate() {
             let Some(measured) = &bar.limbs else { continue };
@@ -104,6 +104,9 @@ fn main() {
                 let along = Vector2::new(-n.y, n.x);
                 let s = limb.ends.map(|e| f * (e - middle).dot(&along));
                 let d = limb.ends.map(|e| f * (n.dot(&e) + c));
+                if (s[1] - s[0]).abs() < 1.0 {
+                    continue; // a limb measured over less than a pixel: no direction
+                }
                 let slope = (d[1] - d[0]) / (s[1] - s[0]);
                 let err = LimbError {
                     n,
@@ -121,12 +124,12 @@ fn main() {
                     l1.b = -l1.b;
                 }
             }
-            errors_of.insert((p, b, 0), pair);
+            errors_of.insert((p, b), pair);
         }
     }
     // Each bar of the mechanism's mean centre shift over the photos.
     let mut centre_sum: BTreeMap<(usize, i64), (f64, f64)> = BTreeMap::new();
-    for (&(p, b, _), pair) in &errors_of {
+    for (&(p, b), pair) in &errors_of {
         if let [Some(l0), Some(l1)] = pair {
             let bar = &photos[p].bars[b].bar;
             let e = centre_sum
@@ -161,7 +164,7 @@ fn main() {
         "centre-photo",
     ] {
         let mut moved = photos.clone();
-        for (&(p, b, _), pair) in &errors_of {
+        for (&(p, b), pair) in &errors_of {
             let bar = &photos[p].bars[b].bar;
             let mean = centre_sum
                 .get(&(bar.leg, bar.side.sign() as i64))
@@ -210,7 +213,8 @@ fn main() {
                 let dir = limb.ends[1] - limb.ends[0];
                 let n = Vector2::new(-dir.y, dir.x).normalize();
                 let c = -n.dot(&limb.ends[0]);
-                let mut normal = Vector3::new(n.x, n.y, c);
+                // A unit normal, as axes.json's (its covariance is kept as measured).
+                let mut normal = Vector3::new(n.x, n.y, c).normalize();
                 if normal.dot(&limb.normal) < 0.0 {
                     normal = -normal;
                 }

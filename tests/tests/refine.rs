@@ -117,10 +117,22 @@ fn exact_limb_lines_give_back_parameters_pose_and_nuisance() {
     }
 }
 
+/// Largest error of the parameters refined from exact limb lines of another radius, Huber
+/// weights, either width treatment (m).
+const RADIUS_CHANGE_TOLERANCE_M: f64 = 1e-6;
+/// Largest error of the radius the exact widths agree with (m) and of the depth scale.
+const RADIUS_OF_WIDTHS_TOLERANCE_M: f64 = 1e-7;
+const DEPTH_SCALE_TOLERANCE: f64 = 1e-5;
+/// Largest distance of an axis measured with the configured radius, once scaled, from the true
+/// axis point (m).
+const SCALED_AXIS_TOLERANCE_M: f64 = 1e-6;
+
 /// Bars seen 7 % narrower than `i4.toml`'s radius says (the edge model's width bias on
 /// photos it did not render): the refinement with the widths free is exact, its
 /// `radius_of_widths_m` is the radius the limb lines were made with, and the axes' depth scale
-/// is their ratio; with limb lines of the configured radius the scale is 1.
+/// is their ratio, which puts the closed-form axes of those limb lines (measured with the
+/// configured radius) back on the true axes; with limb lines of the configured radius the scale
+/// is 1. With the widths modelled the radius comes out the same.
 #[test]
 fn the_radius_the_widths_agree_with_scales_the_axes() {
     let mut scenario = Scenario::paper_like();
@@ -128,41 +140,103 @@ fn the_radius_the_widths_agree_with_scales_the_axes() {
     let set = generate(&scenario, 3).unwrap();
     let configured = scenario.legs.bar_radius;
     for radius in [0.93 * configured, configured] {
+        // Limb lines of the true camera, so that their closed-form axes are exact.
         let mut made = synthesis(false);
         made.radius_m = radius;
         made.edge_bias_px = 0.0;
+        made.focal_scale = 0.0;
+        made.principal_shift_px = [0.0, 0.0];
         let photos = with_limb_lines(&set.photos, &made, &mut ChaCha8Rng::seed_from_u64(1));
-        let options = Options::new(scenario.legs.clone(), FOCAL_PX, Intrinsics::Free);
-        let refined = refine(
-            &photos,
-            &perturbed(&scenario.truth, &set.cam_from_base),
-            &options,
-        )
-        .unwrap();
-        let e = errors(&refined.params, &scenario.truth);
-        assert!(e.iter().all(|e| e.abs() < 1e-6), "{e:?}");
-        assert!(
-            (refined.radius_of_widths_m - radius).abs() < 1e-7,
-            "radius of the widths {} m, made with {radius} m",
-            refined.radius_of_widths_m
-        );
-        let scale = legcal_pipeline::look::axes_depth_scale(&refined);
-        assert!((scale - radius / configured).abs() < 1e-5, "scale {scale}");
-        // The axes scaled about the optical centre: points and their covariance, not the
-        // directions.
-        let mut scaled = photos.clone();
-        legcal_pipeline::look::scale_depths(&mut scaled, 0.9);
-        let (before, after) = (&photos[0].bars[0], &scaled[0].bars[0]);
-        assert!(
-            (after.axis_in_cam.point.coords - before.axis_in_cam.point.coords * 0.9).norm() < 1e-15
-        );
-        assert_eq!(after.axis_in_cam.dir, before.axis_in_cam.dir);
-        {
-            let (b, a) = (before.cov.unwrap(), after.cov.unwrap());
-            assert!((a[(4, 4)] - 0.81 * b[(4, 4)]).abs() <= 1e-12 * b[(4, 4)].abs());
-            assert!((a[(1, 4)] - 0.9 * b[(1, 4)]).abs() <= 1e-12 * b[(1, 4)].abs());
-            assert_eq!(a[(1, 1)], b[(1, 1)]);
+        for widths in [Widths::Free, Widths::Modelled] {
+            let mut options = Options::new(scenario.legs.clone(), FOCAL_PX, Intrinsics::Free);
+            options.widths = widths;
+            let refined = refine(
+                &photos,
+                &perturbed(&scenario.truth, &set.cam_from_base),
+                &options,
+            )
+            .unwrap();
+            let e = errors(&refined.params, &scenario.truth);
+            assert!(
+                e.iter().all(|e| e.abs() < RADIUS_CHANGE_TOLERANCE_M),
+                "{widths:?}: {e:?}"
+            );
+            assert!(
+                (refined.radius_of_widths_m - radius).abs() < RADIUS_OF_WIDTHS_TOLERANCE_M,
+                "{widths:?}: radius of the widths {} m, made with {radius} m",
+                refined.radius_of_widths_m
+            );
+            let scale = legcal_pipeline::look::axes_depth_scale(&refined).unwrap();
+            assert!(
+                (scale - radius / configured).abs() < DEPTH_SCALE_TOLERANCE,
+                "{widths:?}: scale {scale}"
+            );
         }
+        // Every bar's closed-form axis from its limb lines with the configured radius, scaled
+        // by the ratio, on the true axis.
+        for (photo, truth) in photos.iter().zip(&set.photos) {
+            for bar in &photo.bars {
+                let limbs = bar.limbs.as_ref().unwrap();
+                let measured = legcal_limbs::axis::axis_from_normals(
+                    &limbs[0].normal,
+                    &limbs[1].normal,
+                    configured,
+                    &bar.axis_in_cam.dir,
+                )
+                .unwrap();
+                let true_axis = truth.bar(bar.bar.leg, bar.bar.side).unwrap().axis_in_cam;
+                let scaled = measured.point * (radius / configured);
+                assert!(
+                    (scaled - true_axis.point.coords).norm() < SCALED_AXIS_TOLERANCE_M,
+                    "{} {:?}: {:?} for {:?}",
+                    photo.image,
+                    bar.bar,
+                    scaled,
+                    true_axis.point
+                );
+            }
+        }
+    }
+}
+
+/// `scale_depths` scales each axis about the optical centre: its point, and its covariance's
+/// point rows and columns; the direction and the direction block are unchanged.
+#[test]
+fn scaling_the_depths_scales_points_and_their_covariance() {
+    let mut scenario = Scenario::paper_like();
+    scenario.noise = AxisNoise::NONE;
+    let set = generate(&scenario, 3).unwrap();
+    let photos = with_limb_lines(
+        &set.photos,
+        &synthesis(false),
+        &mut ChaCha8Rng::seed_from_u64(1),
+    );
+    let factor = 0.9;
+    let mut photos = photos;
+    photos[0].bars[0].cov = Some(nalgebra::Matrix6::from_fn(|i, j| {
+        1e-6 * (1.0 + i.min(j) as f64) * (1.0 + (i + j) as f64)
+    }));
+    let mut scaled = photos.clone();
+    legcal_pipeline::look::scale_depths(&mut scaled, factor);
+    let (before, after) = (&photos[0].bars[0], &scaled[0].bars[0]);
+    let relative = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
+    assert!(
+        (after.axis_in_cam.point.coords - before.axis_in_cam.point.coords * factor).norm() < 1e-15
+    );
+    assert_eq!(after.axis_in_cam.dir, before.axis_in_cam.dir);
+    let (b, a) = (before.cov.unwrap(), after.cov.unwrap());
+    for (i, j) in [(4, 4), (1, 4), (4, 1), (1, 1)] {
+        assert!(
+            b[(i, j)] != 0.0,
+            "a covariance entry ({i}, {j}) of 0 tests nothing"
+        );
+        let expected =
+            b[(i, j)] * if i >= 3 { factor } else { 1.0 } * if j >= 3 { factor } else { 1.0 };
+        assert!(
+            relative(a[(i, j)], expected),
+            "({i}, {j}): {} for {expected}",
+            a[(i, j)]
+        );
     }
 }
 

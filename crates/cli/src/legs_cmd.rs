@@ -8,7 +8,7 @@ use anyhow::Result;
 use legcal_dataset::output::{check_writable, write_file};
 use legcal_dataset::{AxesFile, ToolStamp};
 use legcal_model::{Bar, Side};
-use legcal_pipeline::look::{self, scale_covariances, Measured};
+use legcal_pipeline::look::{self, Measured};
 use legcal_pipeline::{camera, Inputs, IntrinsicsMode, Refiner, Stages};
 
 use crate::{overwrite_of, Outcome, Ui};
@@ -94,18 +94,12 @@ pub fn run(args: &Args, ui: &Ui) -> Result<Outcome> {
                     look.improved.len()
                 ));
             }
-            let factor = look::axes_covariance_scale(&identified.refined);
-            scale_covariances(&mut measured.photos, factor);
+            look::scale_for_axes_file(&mut measured.photos, &identified.refined);
             ui.info(format_args!(
-                "covariances scaled by {factor:.2}: the limb lines' a-posteriori variance factor against the refined mechanism, widths modelled"
+                "covariances scaled by {:.2}: the limb lines' a-posteriori variance factor against the refined mechanism, widths modelled",
+                look::axes_covariance_scale(&identified.refined)
             ));
-            let depth = look::axes_depth_scale(&identified.refined);
-            look::scale_depths(&mut measured.photos, depth);
-            ui.info(format_args!(
-                "axes scaled by {depth:.4} about the optical centre: the bars' widths agree with the refined mechanism for a radius of {:.3} mm (i4.toml: {:.3} mm)",
-                identified.refined.radius_of_widths_m * 1e3,
-                identified.refined.radius_m * 1e3
-            ));
+            ui.info(look::depth_scale_note(&identified.refined));
         }
         Err(e) => ui.info(format_args!("note: no second look at the photos and no a-posteriori covariance scale (the first look does not identify the robot: {e})")),
     }

@@ -601,18 +601,41 @@ pub fn axes_covariance_scale(refined: &Refined) -> f64 {
 /// and the axes are left as measured.
 pub const DEPTH_SCALE_RANGE: std::ops::RangeInclusive<f64> = 0.5..=2.0;
 
-/// The factor the bars' axes are scaled by about the optical centre: the radius the bars'
-/// apparent widths agree with against the refined mechanism over the radius they were
-/// measured with (`Refined::radius_of_widths_m` over `radius_m`). An axis's closed form puts
-/// its point at a distance proportional to the radius over the apparent width, so an edge
-/// model that sees every bar narrower than it is puts every axis farther by the same factor.
-/// 1 where the factor is unknown or outside [`DEPTH_SCALE_RANGE`].
-pub fn axes_depth_scale(refined: &Refined) -> f64 {
-    let factor = refined.radius_of_widths_m / refined.radius_m;
-    if factor.is_finite() && DEPTH_SCALE_RANGE.contains(&factor) {
-        factor
-    } else {
-        1.0
+/// The factor the bars' axes are scaled by about the optical centre, if any: the radius the
+/// bars' apparent widths agree with against the refined mechanism over the radius they were
+/// measured with (`Refined::radius_of_widths_m` over `configured_radius_m`). An axis's closed
+/// form puts its point at a distance proportional to the radius over the apparent width, so an
+/// edge model that sees the bars narrower than they are puts the axes farther: one factor for
+/// all of them (a bias of so many px moves a narrow bar more than a wide one, which it leaves).
+/// `None` where the factor is unknown or outside [`DEPTH_SCALE_RANGE`].
+pub fn axes_depth_scale(refined: &Refined) -> Option<f64> {
+    let factor = refined.radius_of_widths_m / refined.configured_radius_m;
+    (factor.is_finite() && DEPTH_SCALE_RANGE.contains(&factor)).then_some(factor)
+}
+
+/// What [`axes_depth_scale`] did, for a printout.
+pub fn depth_scale_note(refined: &Refined) -> String {
+    let radii = format!(
+        "the bars' widths agree with the refined mechanism for a radius of {:.3} mm (i4.toml: {:.3} mm)",
+        refined.radius_of_widths_m * 1e3,
+        refined.configured_radius_m * 1e3
+    );
+    match axes_depth_scale(refined) {
+        Some(factor) => format!("axes scaled by {factor:.4} about the optical centre: {radii}"),
+        None => format!(
+            "axes left at their measured depth: {radii}, a ratio outside {:.1}–{:.1} or unknown",
+            DEPTH_SCALE_RANGE.start(),
+            DEPTH_SCALE_RANGE.end()
+        ),
+    }
+}
+
+/// Scales `photos` as `axes.json` has them after a refinement: the covariances by
+/// [`axes_covariance_scale`], the axes by [`axes_depth_scale`].
+pub fn scale_for_axes_file(photos: &mut [Photo], refined: &Refined) {
+    scale_covariances(photos, axes_covariance_scale(refined));
+    if let Some(factor) = axes_depth_scale(refined) {
+        scale_depths(photos, factor);
     }
 }
 
@@ -639,7 +662,6 @@ pub fn scale_depths(photos: &mut [Photo], factor: f64) {
 /// [`axes_covariance_scale`], the axes by [`axes_depth_scale`].
 pub fn scaled_photos(photos: &[Photo], refined: &Refined) -> Vec<Photo> {
     let mut scaled = photos.to_vec();
-    scale_covariances(&mut scaled, axes_covariance_scale(refined));
-    scale_depths(&mut scaled, axes_depth_scale(refined));
+    scale_for_axes_file(&mut scaled, refined);
     scaled
 }

@@ -419,12 +419,13 @@ fn nuisance_line(refined: &Refined) -> String {
                 (offsets.iter().map(|o| v(o).powi(2)).sum::<f64>() / n).sqrt()
             };
             format!(
-                "bar widths free: edge offsets mean {mean:+.3} px, RMS {:.3} px, taper RMS {:.3} px over {} bars, the radius they agree with {:.3} mm (axes.json's depths ×{:.4})",
+                "bar widths free: edge offsets mean {mean:+.3} px, RMS {:.3} px, taper RMS {:.3} px over {} bars, the radius they agree with {:.3} mm (axes.json's depths {})",
                 rms(&|o| o.offset_px),
                 rms(&|o| o.taper_px),
                 offsets.len(),
                 refined.radius_of_widths_m * 1e3,
                 crate::look::axes_depth_scale(refined)
+                    .map_or("as measured".to_string(), |f| format!("×{f:.4}"))
             )
         }
         Widths::Modelled => format!(

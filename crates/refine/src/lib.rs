@@ -409,13 +409,16 @@ pub struct Refined {
     /// included, exceed their covariances. The factor for whatever takes its depth from the
     /// widths (the bars' axes); equal to `variance_factor` when the widths were modelled.
     pub variance_factor_widths_modelled: f64,
-    /// The bars' radius their apparent widths agree with at the estimate, m: with the widths
-    /// free, the radius alone fitted to the limb lines with every other unknown held at the
-    /// estimate (no edge bias); with the widths modelled, `radius_m`. NaN where the widths do
-    /// not tell it. An edge model that sees every bar narrower (or wider) than it is puts the
-    /// bars farther (nearer) by the same factor: what takes its depth from the widths (the
-    /// bars' axes) is right again with this radius.
+    /// The bars' radius their apparent widths agree with at the estimate, m: the radius alone
+    /// fitted to the limb lines, widths modelled without an edge bias, every other unknown held
+    /// at the estimate (in either width treatment). NaN where the widths do not tell it. An
+    /// edge model that sees the bars narrower (or wider) than they are puts them farther
+    /// (nearer): what takes its depth from the widths (the bars' axes) comes nearer the
+    /// mechanism's depths with this radius.
     pub radius_of_widths_m: f64,
+    /// The bars' radius of `Options::legs` (`i4.toml`'s), which the limb stage measured the
+    /// axes with, m.
+    pub configured_radius_m: f64,
     /// Every limb line's residual at the estimate.
     pub limbs: Vec<LimbResidual>,
     /// Per-photo residuals, worst RMS first.
@@ -920,11 +923,8 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
     let solved = solve_reweighted(&problem, &layout)?;
     let full = layout.unpack(&solved.x);
     let uncertainty = uncertainty(&problem, &layout, &solved)?;
-    let radius_of_widths_m = match options.widths {
-        Widths::Free => radius_of_widths(&problem, &full, &solved.weights)
-            .map_or(f64::NAN, |change| options.legs.bar_radius + change),
-        Widths::Modelled => options.legs.bar_radius + full[RADIUS],
-    };
+    let radius_of_widths_m = radius_of_widths(&problem, &full, &solved.weights)
+        .map_or(f64::NAN, |change| options.legs.bar_radius + change);
 
     let unknowns = unknowns_of(&layout, &full, &uncertainty);
     let seven = |values: &dyn Fn(usize) -> f64| Params::from_array(std::array::from_fn(values));
@@ -965,6 +965,7 @@ pub fn refine(photos: &[Photo], start: &Start, options: &Options) -> Result<Refi
         variance_factor: uncertainty.variance_factor,
         variance_factor_widths_modelled: uncertainty.variance_factor_widths_modelled,
         radius_of_widths_m,
+        configured_radius_m: options.legs.bar_radius,
         limbs,
         photos: per_photo,
         photos_left_out: left_out.images,
@@ -1406,12 +1407,15 @@ fn modelled_variance_factor(
     Some(chi2 / (2.0 * kept as f64 - layout.active.len() as f64).max(1.0))
 }
 
-/// [`Refined::radius_of_widths_m`] with the widths free: the radius change (m) that fits the
-/// limb lines, widths modelled, every other unknown held at the estimate `full` (the edge bias
-/// 0), weighted by `weights`; three Gauss–Newton steps of the one unknown from no change.
-/// `None` where the model has no value or the widths do not move with the radius.
+/// [`Refined::radius_of_widths_m`]: the radius change (m, from `Options::legs`') that fits the
+/// limb lines, widths modelled with the edge bias 0, every other unknown held at the estimate
+/// `full`, weighted by `weights`; three Gauss–Newton steps of the one unknown from the
+/// estimate's radius. `None` where the model has no value or the widths do not move with the
+/// radius.
 fn radius_of_widths(problem: &Problem, full: &[f64; FULL], weights: &[f64]) -> Option<f64> {
-    let layout = Layout::new(*full, vec![RADIUS]);
+    let mut start = *full;
+    start[BIAS] = 0.0;
+    let layout = Layout::new(start, vec![RADIUS]);
     let residuals = |y: &DVector<f64>| problem.residuals(&layout.unpack(y), weights, false, false);
     let mut x = layout.pack_start();
     for _ in 0..3 {
@@ -1423,7 +1427,7 @@ fn radius_of_widths(problem: &Problem, full: &[f64; FULL], weights: &[f64]) -> O
         }
         x[0] -= j.column(0).dot(&r) / information;
     }
-    x[0].is_finite().then_some(x[0] - full[RADIUS])
+    x[0].is_finite().then_some(x[0])
 }
 
 /// `JᵀJ` of the limb rows (the first `limb_rows`) divided by `factor`, plus the priors'.

@@ -52,7 +52,8 @@ pub(super) fn overlaps(clear: &[ClearStation]) -> bool {
 /// or on half a bar (it puts both on one).
 ///
 /// The same from a refined prior for two bars side by side that the search put on one
-/// another (overlapping where it placed them, apart where predicted): a few px of floor
+/// another (overlapping where it placed them, apart where predicted; not two it swapped, which
+/// do not overlap): a few px of floor
 /// between them, where their limbs' gradients run into each other, and the search scores the
 /// two together (on the Mitsuba set `dark-plastic`, 8 of 318 bars).
 pub(super) fn place_hidden_pairs(
@@ -75,23 +76,24 @@ pub(super) fn place_hidden_pairs(
             located[o] = stations[o].clone();
         }
     }
-    // Two bars side by side that the search put on one another (both on one bar, or each
-    // on the other): their gradients run into each other where the floor between them is a
-    // few px, and the search scores them together.
+    // Two bars side by side that the search put on one another: their gradients run into
+    // each other where the floor between them is a few px, and the search scores them together.
+    // Every pair is decided on the search's places before any is moved.
     let searched = bounding_boxes(located);
-    for b in 0..predicted.len() {
-        let Some(o) = partner_of(predicted, b) else {
-            continue;
-        };
-        if hides[b] || hides[o] || stations[b].len() < MIN_STATIONS || located[b].is_empty() {
-            continue;
-        }
-        if overlaps(&clear_stations(b, predicted, located, &searched, false))
-            && !overlaps(&clear_stations(b, predicted, &stations, &boxes, false))
-        {
-            located[b] = stations[b].clone();
-            located[o] = stations[o].clone();
-        }
+    let merged: Vec<(usize, usize)> = (0..predicted.len())
+        .filter_map(|b| Some((b, partner_of(predicted, b)?)))
+        .filter(|&(b, o)| {
+            !hides[b]
+                && !hides[o]
+                && stations[b].len() >= MIN_STATIONS
+                && !located[b].is_empty()
+                && overlaps(&clear_stations(b, predicted, located, &searched, false))
+                && !overlaps(&clear_stations(b, predicted, &stations, &boxes, false))
+        })
+        .collect();
+    for (b, o) in merged {
+        located[b] = stations[b].clone();
+        located[o] = stations[o].clone();
     }
     hides
 }
@@ -124,8 +126,8 @@ mod tests {
     }
 
     /// Two bars of a leg 14 px apart (4 px of floor) side by side: where the search put both
-    /// on one, a refined prior places them where predicted; where it found them apart, or
-    /// put them on one where the prediction has them on one too, it leaves them.
+    /// on one, a refined prior places them where predicted; where it found them apart, it
+    /// leaves them.
     #[test]
     fn bars_side_by_side_the_search_merged_are_placed_where_predicted() {
         let predicted = vec![
