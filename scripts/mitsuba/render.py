@@ -74,12 +74,15 @@ STYLES = {
     # bright-textured and blur2-noise3-clutter lit and exposed for their floor: there the floor
     # falls off to the left from one panel and the exposure is set by the highlights, so the
     # floor's median grey is 38 and the bars are as bright as it (docs/mitsuba.md).
-    "bright-textured-lit": Style(bars="plastic", floor="textured", lighting="overhead", floor_level=110.0),
+    # spp 8: at 2 the overhead panel's sampling left a grain of 12 grey levels RMS on the lit
+    # floor (2.6 at 8, the sensor's noise and the texture included).
+    "bright-textured-lit": Style(bars="plastic", floor="textured", lighting="overhead", floor_level=110.0, spp=8),
     "blur2-noise3-clutter-lit": Style(
         bars="plastic",
         floor="textured",
         lighting="overhead",
         floor_level=110.0,
+        spp=8,
         blur_sigma_px=2.0,
         electrons_per_level=100.0 / 9.0,
         read_noise=3.0,
