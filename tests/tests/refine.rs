@@ -240,6 +240,42 @@ fn scaling_the_depths_scales_points_and_their_covariance() {
     }
 }
 
+/// A start that places the plate in no photo (the four steps' L a third of the truth, as on
+/// a Mitsuba set whose widths put the bars decimetres off): the refinement is tried from the
+/// prior, noted, and ends at the truth.
+#[test]
+fn a_start_that_places_no_plate_is_refined_again_from_the_prior() {
+    let (camera, covariance) = pinhole_prior();
+    let calibrated = legcal_lens::CalibratedCamera::new(camera, Some(covariance)).unwrap();
+    let (scenario, set, photos) = limb_lines_with_wrong_edges(false);
+    let refiner =
+        Refiner::of_legs(scenario.legs.clone(), &calibrated, IntrinsicsMode::Prior).unwrap();
+    let prior = perturbed(&scenario.truth, &set.cam_from_base);
+    let mut unreachable = prior.clone();
+    let mut p = unreachable.params.to_array();
+    p[6] /= 3.0;
+    unreachable.params = Params::from_array(p);
+    assert!(
+        matches!(
+            refiner.refine(&photos, &unreachable),
+            Err(legcal_refine::RefineError::NoPose { .. })
+        ),
+        "the start places a plate"
+    );
+    let (refined, note) =
+        refine_from_either(&refiner, &photos, ("the four steps", &unreachable), &prior).unwrap();
+    let note = note.expect("the failed start is noted");
+    assert!(
+        note.ends_with("kept: the two stages from the prior"),
+        "{note}"
+    );
+    let e = errors(&refined.params, &scenario.truth);
+    assert!(
+        e.iter().all(|v| v.abs() <= STAGED_TOLERANCE_M),
+        "errors {e:?} m; {note}"
+    );
+}
+
 /// Trials of the honesty check (fixed seeds: deterministic).
 const TRIALS: u64 = 40;
 /// Accepted range of RMS(error / reported std) per parameter: with 40 trials the RMS of 40

@@ -369,17 +369,21 @@ pub fn identify_and_look_again(
 }
 
 /// Whether a refinement ran away: its limb residuals over the quality gate
-/// ([`VARIANCE_FACTOR_GATE`]), or it did not converge.
+/// ([`VARIANCE_FACTOR_GATE`]), or it did not converge; or its start could not place the plate
+/// in any photo (four steps whose depths, from the widths, are decimetres off).
 fn ran_away(result: &Result<Refined, RefineError>) -> bool {
     match result {
         Ok(refined) => refined.variance_factor > VARIANCE_FACTOR_GATE,
-        Err(error) => matches!(error, RefineError::NotConverged { .. }),
+        Err(error) => matches!(
+            error,
+            RefineError::NotConverged { .. } | RefineError::NoPose { .. }
+        ),
     }
 }
 
 /// The refinement from `start` (the four steps' estimate, or the first refinement's after the
-/// second look); when it runs away (its limb residuals over the variance-factor gate, or no
-/// convergence), again in two stages
+/// second look); when it runs away (its limb residuals over the variance-factor gate, no
+/// convergence, or a start that places the plate in no photo), again in two stages
 /// (`Refiner::refine_staged`: the intrinsics held, then the chosen treatment with its first
 /// pass weighted) from `start`, then from the prior, until one passes the refinement's gates.
 /// Of all the attempts, the one with fewer failed gates is kept (then the smaller variance
