@@ -251,7 +251,7 @@ fn a_start_that_places_no_plate_is_refined_again_from_the_prior() {
     let refiner =
         Refiner::of_legs(scenario.legs.clone(), &calibrated, IntrinsicsMode::Prior).unwrap();
     let prior = perturbed(&scenario.truth, &set.cam_from_base);
-    let mut unreachable = prior.clone();
+    let mut unreachable = prior;
     let mut p = unreachable.params.to_array();
     p[6] /= 3.0;
     unreachable.params = Params::from_array(p);
