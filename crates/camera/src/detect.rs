@@ -569,6 +569,15 @@ pub fn suggest_board_sizes(path: &Path, board: &BoardSpec) -> Vec<(u32, u32)> {
     let Ok(grey) = read_grey(path) else {
         return Vec::new();
     };
+    // Searched as the camera stage searches: at half size where the photo is large, and
+    // smoothed; on the photo itself the classic detector took about 40 s a size on a noisy
+    // 1024×768 render with no board of these sizes (269 s before the error for one photo).
+    let Ok(grey) = half_size(&grey)
+        .map(|half| half.unwrap_or(grey))
+        .and_then(|g| smoothed(&g))
+    else {
+        return Vec::new();
+    };
     let mut candidates = vec![(board.rows, board.cols)];
     for (dc, dr) in [(-1i32, 0i32), (1, 0), (0, -1), (0, 1), (-1, -1), (1, 1)] {
         let c = board.cols as i32 + dc;
@@ -590,4 +599,23 @@ pub fn suggest_board_sizes(path: &Path, board: &BoardSpec) -> Vec<(u32, u32)> {
             .unwrap_or(false)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A board size one corner off each way (10 × 7 for the sample's 9 × 6) is not found, and
+    /// the hint names the board the photo shows.
+    #[test]
+    fn a_board_one_corner_off_is_not_found_and_the_hint_names_the_right_one() {
+        let photo =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../calib-data/sample/camera/0001.png");
+        let wrong = BoardSpec::chessboard(10, 7, 0.03);
+        assert!(matches!(
+            detect_one(&photo, &wrong),
+            DetectionOutcome::NotFound { .. }
+        ));
+        assert!(suggest_board_sizes(&photo, &wrong).contains(&(9, 6)));
+    }
 }
