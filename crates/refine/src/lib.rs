@@ -1395,13 +1395,8 @@ fn modelled_variance_factor(
     kept: usize,
 ) -> Option<f64> {
     let x = layout.pack_start();
-    let residuals = |y: &DVector<f64>| problem.residuals(&layout.unpack(y), weights, false, false);
-    let r = residuals(&x)?;
-    let j = numeric_jacobian(residuals, &x, &layout.steps)?;
-    let step = (j.transpose() * &j)
-        .cholesky()?
-        .solve(&(j.transpose() * &r));
-    let after = residuals(&(x - step))?;
+    let step = modelled_step(problem, layout, weights, &x)?;
+    let after = problem.residuals(&layout.unpack(&(x - step)), weights, false, false)?;
     let limb_rows = 2 * problem.measurements.len();
     let chi2 = after.rows(0, limb_rows.min(after.len())).norm_squared();
     Some(chi2 / (2.0 * kept as f64 - layout.active.len() as f64).max(1.0))
@@ -1416,18 +1411,30 @@ fn radius_of_widths(problem: &Problem, full: &[f64; FULL], weights: &[f64]) -> O
     let mut start = *full;
     start[BIAS] = 0.0;
     let layout = Layout::new(start, vec![RADIUS]);
-    let residuals = |y: &DVector<f64>| problem.residuals(&layout.unpack(y), weights, false, false);
     let mut x = layout.pack_start();
     for _ in 0..3 {
-        let r = residuals(&x)?;
-        let j = numeric_jacobian(residuals, &x, &layout.steps)?;
-        let information = j.norm_squared();
-        if !(information > 0.0) {
-            return None;
-        }
-        x[0] -= j.column(0).dot(&r) / information;
+        x -= modelled_step(problem, &layout, weights, &x)?;
     }
     x[0].is_finite().then_some(x[0])
+}
+
+/// One Gauss–Newton step of the limb lines with the widths modelled (not projected out), over
+/// the unknowns of `layout` at `x`, weighted by `weights`: the step to subtract from `x`. `None`
+/// where the model has no value or `JᵀJ` is not positive definite.
+fn modelled_step(
+    problem: &Problem,
+    layout: &Layout,
+    weights: &[f64],
+    x: &DVector<f64>,
+) -> Option<DVector<f64>> {
+    let residuals = |y: &DVector<f64>| problem.residuals(&layout.unpack(y), weights, false, false);
+    let r = residuals(x)?;
+    let j = numeric_jacobian(residuals, x, &layout.steps)?;
+    Some(
+        (j.transpose() * &j)
+            .cholesky()?
+            .solve(&(j.transpose() * &r)),
+    )
 }
 
 /// `JᵀJ` of the limb rows (the first `limb_rows`) divided by `factor`, plus the priors'.
