@@ -183,13 +183,7 @@ pub fn plan_with_legs(
         let (set_groups, warning) = actuator_groups(actuator, &readings)?;
         warnings.extend(warning);
         for group in set_groups {
-            let seen_by = |side: Side| {
-                group
-                    .photos
-                    .iter()
-                    .filter(|&&i| photos[i].bar(actuator, side).is_some())
-                    .count()
-            };
+            let seen_by = |side: Side| seen_in_group(photos, &group, actuator, side);
             for (side, other) in [(Side::Plus, Side::Minus), (Side::Minus, Side::Plus)] {
                 if seen_by(side) >= 2 {
                     continue;
@@ -241,4 +235,13 @@ pub fn plan_with_legs(
         },
         warnings,
     ))
+}
+
+/// In how many of `group`'s photos leg `leg`'s (0-based) bar on `side` is seen.
+pub(crate) fn seen_in_group(photos: &[Photo], group: &LockGroup, leg: usize, side: Side) -> usize {
+    group
+        .photos
+        .iter()
+        .filter(|&&i| photos[i].bar(leg, side).is_some())
+        .count()
 }

@@ -253,13 +253,7 @@ fn group_centre(
             condition,
         });
     }
-    let seen_in = |side: Side| {
-        group
-            .photos
-            .iter()
-            .filter(|&&i| photos[i].bar(leg, side).is_some())
-            .count()
-    };
+    let seen_in = |side: Side| crate::plan::seen_in_group(photos, group, leg, side);
     let centre = match side_points.as_slice() {
         [(_, a), (_, b)] => GroupCentre::Both(Point3::from((a.coords + b.coords) / 2.0)),
         [(side, p)] => GroupCentre::One(*side, *p),
