@@ -2,7 +2,10 @@
 cross-section angle (ξ = sin φ on fixed Gauss–Legendre nodes in φ: smooth in c, w, σ).
 MODEL=lambert: inside 1 and max(0, sin θ ξ + cos θ μ) (μ = cos φ);
 MODEL=fresnel: both times the dielectric's transmission 1 − F(μ) (Schlick, F0 from ETA);
-MODEL=fresnelk: 1 − F with F0 free per station (nonlinear)."""
+MODEL=fresnelk: 1 − F with F0 free per station (nonlinear);
+MODEL=fresnelbg: as fresnel, plus F(μ) times the background beside each limb on its half of the
+bar (a glossy rim at grazing reflects what lies just behind it: no new unknown, each side's
+background amplitude also lights its half's rim)."""
 import json, sys, os, math
 import numpy as np, cv2
 from scipy.optimize import least_squares
@@ -36,10 +39,12 @@ def design(s, c, w, sig, theta, f0):
         t = np.ones_like(COS)
     else:
         t = 1 - (f0 + (1 - f0) * (1 - COS) ** 5)
+    reflected = (1 - t) if model == 'fresnelbg' else np.zeros_like(COS)
     # K[i, j]: blur kernel at sample i from node j, times the node's measure w cos φ dφ
     u = s[:, None] - c - w * SIN[None, :]
     K = np.exp(-0.5 * (u / sig) ** 2) / (sig * math.sqrt(2 * math.pi)) * (w * COS * wphi)[None, :]
-    cols = [norm_cdf((c - w - s) / sig), norm_cdf((s - c - w) / sig), K @ t, K @ (lam * t)]
+    cols = [norm_cdf((c - w - s) / sig) + K @ (reflected * (SIN < 0)),
+            norm_cdf((s - c - w) / sig) + K @ (reflected * (SIN > 0)), K @ t, K @ (lam * t)]
     return np.stack(cols, axis=1)
 
 

@@ -21,6 +21,7 @@ use legcal_model::PARAM_NAMES;
 use legcal_refine::{refine, Intrinsics, Options, Start};
 use legcal_tests::errors;
 use nalgebra::{Vector2, Vector3};
+use rand::{Rng, SeedableRng};
 
 /// One limb's error as a line along the bar: `δ(s) = a + b·s` (px inwards, `s` px along the
 /// bar from its middle), with what is needed to move its end points.
@@ -152,19 +153,53 @@ fn main() {
         cam_from_base: legcal_dataset::truth::isometry_of(&truth.cam_from_base).unwrap(),
     };
     println!(
-        "part          {}",
+        "part               {}",
         PARAM_NAMES.map(|n| format!("{n:>8}")).join("")
     );
-    for part in [
+    // The centre's shift (at the bar's middle) and turn (px per px along), RMS over the bars.
+    let (mut shift2, mut turn2, mut count) = (0.0, 0.0, 0.0);
+    for [l0, l1] in errors_of.values() {
+        if let (Some(l0), Some(l1)) = (l0, l1) {
+            shift2 += ((l0.a - l1.a) / 2.0).powi(2);
+            turn2 += ((l0.b - l1.b) / 2.0).powi(2);
+            count += 1.0;
+        }
+    }
+    let (shift_rms, turn_rms) = ((shift2 / count).sqrt(), (turn2 / count).sqrt());
+    println!(
+        "centre shift RMS {shift_rms:.3} px, turn RMS {:.4} px per 100 px, over {count} bars",
+        turn_rms * 100.0
+    );
+    let parts = [
         "true",
         "measured",
         "width",
         "centre",
         "direction",
         "centre-photo",
-    ] {
+        "centre+dir/3",
+        "centre+dir/10",
+        "centre+dir/30",
+    ]
+    .map(|p| (p.to_string(), 0))
+    .into_iter()
+    .chain((1..=4).flat_map(|seed| {
+        ["random", "random/3", "random/10"].map(|p| (format!("{p} seed {seed}"), seed))
+    }));
+    for (part, seed) in parts {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let divisor = part
+            .split('/')
+            .nth(1)
+            .and_then(|k| k.split(' ').next())
+            .map_or(1.0, |k| k.parse::<f64>().unwrap());
+        let kind = part.split(['/', ' ']).next().unwrap().to_string();
         let mut moved = photos.clone();
         for (&(p, b), pair) in &errors_of {
+            let draw: [f64; 2] = [
+                rng.sample::<f64, _>(rand_distr::StandardNormal) * shift_rms,
+                rng.sample::<f64, _>(rand_distr::StandardNormal) * turn_rms,
+            ];
             let bar = &photos[p].bars[b].bar;
             let mean = centre_sum
                 .get(&(bar.leg, bar.side.sign() as i64))
@@ -198,7 +233,7 @@ fn main() {
                 for (k, e) in limb.ends.iter_mut().enumerate() {
                     let s = err.s[k];
                     let now = f * (err.n.dot(e) + err.c);
-                    let wanted = match part {
+                    let wanted = match kind.as_str() {
                         "true" => 0.0,
                         "measured" => now,
                         _ if !both => 0.0,
@@ -206,6 +241,8 @@ fn main() {
                         "centre" => sign * anti_a,
                         "direction" => sign * anti_b * s,
                         "centre-photo" => sign * (anti_a - mean),
+                        "centre+dir" => sign * (anti_a + anti_b * s) / divisor,
+                        "random" => sign * (draw[0] + draw[1] * s) / divisor,
                         _ => unreachable!(),
                     };
                     *e += err.n * ((wanted - now) / f);
@@ -228,6 +265,6 @@ fn main() {
                 .join(""),
             Err(e) => format!("failed: {e}"),
         };
-        println!("{part:<13} {line}");
+        println!("{part:<18} {line}");
     }
 }

@@ -432,6 +432,10 @@ fn compare(
                 }
             }
             if let [a, b] = limb_means[..] {
+                if std::env::var("LEGCAL_ROWS").is_ok() {
+                    // One line per bar for studies (`ROW image bar limb0 limb1`, px, truth's limb order).
+                    println!("ROW {image} {} {a:.4} {b:.4}", bar_truth.bar);
+                }
                 report.width_bias_px.push((a + b) / 2.0);
                 report.centre_bias_px.push((a - b) / 2.0);
             }
