@@ -1,6 +1,8 @@
-//! `legcal legs` on photos that legcal did not render: `calib-data/mitsuba-small`, 20 leg
-//! photos made by Mitsuba 3 (rough-plastic bars on a dark backdrop, two area lights, JPEG
-//! q 90; `docs/mitsuba.md`) of the sample's mechanism, with the true camera.
+//! `legcal legs` on photos that legcal did not render, with the true camera:
+//! `calib-data/mitsuba-small`, 20 leg photos made by Mitsuba 3 (rough-plastic bars on a dark
+//! backdrop, two area lights, JPEG q 90; `docs/mitsuba.md`) of the sample's mechanism, and
+//! `calib-data/mitsuba-textured`, 6 such photos over a textured floor, blurred (2 px) and
+//! noisy (3×).
 //!
 //! What this asserts is what holds today: the bars a person sees are found (issue 17's
 //! criterion, ≥ 98 %) and given to the right leg and side. The issue's accuracy criteria
@@ -21,10 +23,16 @@ use common::{legcal, text};
 /// one another where predicted, 96.2 %).
 const FOUND_MIN: f64 = 0.98;
 
-#[test]
-fn bars_in_physically_based_renders_are_found_and_given_to_their_leg_and_side() {
-    let set =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../calib-data/mitsuba-small");
+/// On `calib-data/mitsuba-textured`, the share found today: 25 of 48 (52 %; 13 of 48, 27 %,
+/// before bars with too few fits at every 5th station were fitted at every station). Not
+/// issue 17's 98 %, which these photos do not meet: a floor for what holds.
+const TEXTURED_FOUND_MIN: f64 = 0.45;
+
+/// `legcal legs SET --camera SET/camera.json`, evaluated against the set's limb truth.
+fn legs_report(name: &str) -> legcal_tests::limbs_eval::LimbReport {
+    let set = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../calib-data")
+        .join(name);
     let dir = tempfile::tempdir().unwrap();
     let axes = dir.path().join("axes.json");
     let run = legcal(&[
@@ -43,10 +51,30 @@ fn bars_in_physically_based_renders_are_found_and_given_to_their_leg_and_side() 
         .unwrap();
     let true_camera = legcal_tests::truth_camera(&set).unwrap();
     let report = legcal_tests::limbs_eval::evaluate_axes(&set, &true_camera, &photos).unwrap();
-    eprintln!("{}", report.summary());
+    eprintln!("{name}: {}", report.summary());
+    report
+}
+
+#[test]
+fn bars_in_physically_based_renders_are_found_and_given_to_their_leg_and_side() {
+    let report = legs_report("mitsuba-small");
     assert!(
         report.found_both_limbs_fraction() >= FOUND_MIN,
         "found {:.3} of the bars with both limbs visible, need {FOUND_MIN}",
+        report.found_both_limbs_fraction()
+    );
+    assert_eq!(
+        report.wrong_associations, 0,
+        "bars given to another leg or side"
+    );
+}
+
+#[test]
+fn bars_over_a_blurred_noisy_textured_floor_are_found_and_none_on_the_wrong_side() {
+    let report = legs_report("mitsuba-textured");
+    assert!(
+        report.found_both_limbs_fraction() >= TEXTURED_FOUND_MIN,
+        "found {:.3} of the bars with both limbs visible, need {TEXTURED_FOUND_MIN}",
         report.found_both_limbs_fraction()
     );
     assert_eq!(

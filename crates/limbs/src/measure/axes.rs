@@ -46,6 +46,43 @@ fn check_against_prior(
     Ok(())
 }
 
+/// The distance (m) of the prior's middle of `prediction` from the plane through the optical
+/// centre and the measured axis: across the line of sight at the prior's depth. `None` for an
+/// axis through the optical centre.
+fn distance_across(prediction: &BarPrediction, axis: &Axis, prior: &Prior) -> Option<f64> {
+    let middle = prediction.top_in_cam.coords + prediction.u_in_cam * (prior.params.l / 2.0);
+    let measured = axis.point.cross(&axis.u).try_normalize(1e-12)?;
+    Some(measured.dot(&middle).abs())
+}
+
+/// The measured bar must lie nearer its own predicted place than the other bar of its leg's:
+/// the two are parallel, a spacing apart, and a search that found only one of them (the leg
+/// nearly edge-on, one bar behind the other, or one lost in the floor's texture) can take it
+/// for either. Such a bar is left out (reported missing) rather than given to the wrong side:
+/// a bar measured on the other's place is wrong data the refinement cannot tell from a
+/// bad parameter.
+fn check_own_side(
+    prediction: &BarPrediction,
+    partner: &BarPrediction,
+    axis: &Axis,
+    prior: &Prior,
+) -> Result<(), String> {
+    let (Some(own), Some(other)) = (
+        distance_across(prediction, axis, prior),
+        distance_across(partner, axis, prior),
+    ) else {
+        return Ok(());
+    };
+    if other < own {
+        return Err(format!(
+            "left out: the measured centre line is nearer where the other bar of its leg is predicted ({:.0} mm) than its own place ({:.0} mm); the search may have taken one bar for the other",
+            other * 1e3,
+            own * 1e3
+        ));
+    }
+    Ok(())
+}
+
 /// How many edge points both limb lines used.
 fn points_used(limbs: &[LimbLine; 2]) -> usize {
     limbs[0].points_used + limbs[1].points_used
@@ -89,6 +126,16 @@ fn parallelogram(
         if let Err(reason) = check_against_prior(&predicted[b], &axis, prior) {
             out.missing.push((Bar::new(leg, side), reason));
             continue;
+        }
+        // Only from a refined prior, which predicts each bar to a fraction of the spacing:
+        // the a-priori one can be off by more (and the first look's refinement leaves out a
+        // bar on the wrong side as an outlier, which sends its photo to the second look).
+        let partner = if k == 0 { minus } else { plus };
+        if prior.refined {
+            if let Err(reason) = check_own_side(&predicted[b], &predicted[partner], &axis, prior) {
+                out.missing.push((Bar::new(leg, side), reason));
+                continue;
+            }
         }
         out.bars.push(BarMeasurement {
             leg,
@@ -162,6 +209,31 @@ mod tests {
         let middle = Vector3::new(0.0, 0.1, 1.0);
         let axis = axis_through(middle * 1.4, Vector3::x());
         assert_eq!(check_against_prior(&prediction, &axis, &prior), Ok(()));
+    }
+
+    #[test]
+    fn a_bar_measured_where_the_other_bar_of_its_leg_is_predicted_is_left_out() {
+        // The other bar 80 mm beside it, parallel: a search that found only that one and
+        // gave it to this side passes the gross check (80 mm, 0°) but not this one.
+        let (prediction, prior) = predicted();
+        let partner = BarPrediction {
+            side: Side::Minus,
+            top_in_cam: prediction.top_in_cam + Vector3::new(0.0, 0.08, 0.0),
+            ..prediction.clone()
+        };
+        let middle = Vector3::new(0.0, 0.1, 1.0);
+        let own = axis_through(middle, Vector3::x());
+        assert_eq!(check_own_side(&prediction, &partner, &own, &prior), Ok(()));
+        // 30 mm off towards the partner is still its own.
+        let near = axis_through(middle + Vector3::new(0.0, 0.03, 0.0), Vector3::x());
+        assert_eq!(check_own_side(&prediction, &partner, &near, &prior), Ok(()));
+        let taken = axis_through(middle + Vector3::new(0.0, 0.08, 0.0), Vector3::x());
+        assert_eq!(check_against_prior(&prediction, &taken, &prior), Ok(()));
+        let error = check_own_side(&prediction, &partner, &taken, &prior).unwrap_err();
+        assert!(
+            error.contains("nearer where the other bar of its leg is predicted (0 mm) than its own place (79 mm)"),
+            "{error}"
+        );
     }
 
     #[test]

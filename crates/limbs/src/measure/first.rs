@@ -25,11 +25,15 @@ pub(super) fn width_ratio(fits: &[FirstFit]) -> f64 {
     median(fits.iter().map(|f| f.ratio).collect())
 }
 
-/// The first-pass stations (every 5th by place on the bar) the three scouts are fitted at:
+/// The first-pass stations (every `stride`-th by place on the bar) the three scouts are fitted at:
 /// those nearest a sixth, a half and five sixths of the way between the bar's first and last
 /// clear ones (by place: a crossing inside the bar moves only the scout nearest it).
-fn scout_places(clear: &[ClearStation]) -> Vec<usize> {
-    let firsts: Vec<usize> = clear.iter().map(|c| c.k).filter(|k| k % 5 == 0).collect();
+fn scout_places(clear: &[ClearStation], stride: usize) -> Vec<usize> {
+    let firsts: Vec<usize> = clear
+        .iter()
+        .map(|c| c.k)
+        .filter(|k| k % stride == 0)
+        .collect();
     let (Some(&low), Some(&high)) = (firsts.first(), firsts.last()) else {
         return Vec::new();
     };
@@ -55,6 +59,8 @@ fn scout_places(clear: &[ClearStation]) -> Vec<usize> {
 struct Pass {
     blur_px: f64,
     partner_ratio: Option<f64>,
+    /// The stations fitted: every `stride`-th by place.
+    stride: usize,
 }
 
 /// Where a first-pass fit starts: `warm`, the blur (px) and light angle (rad) to fit from, or
@@ -97,6 +103,34 @@ fn fit_at(photo: &Photo, c: &ClearStation, pass: Pass, start: Start) -> Option<F
     })
 }
 
+/// The scouts' stations and fits: at each of [`scout_places`], cold; in a dense pass (every
+/// station), where a place gives no fit, the stations nearest it are tried in turn, up to
+/// [`SCOUT_TRIES`] in all.
+fn scouts_of(photo: &Photo, clear: &[ClearStation], pass: Pass) -> (Vec<usize>, Vec<FirstFit>) {
+    let places = scout_places(clear, pass.stride);
+    let tries = if pass.stride == 1 { SCOUT_TRIES } else { 1 };
+    let mut at = Vec::new();
+    let mut fits = Vec::new();
+    for place in places {
+        let mut nearest: Vec<&ClearStation> = clear
+            .iter()
+            .filter(|c| c.k % pass.stride == 0 && !at.contains(&c.k))
+            .collect();
+        nearest.sort_by_key(|c| (c.k.abs_diff(place), c.k));
+        for c in nearest.into_iter().take(tries) {
+            at.push(c.k);
+            if let Some(fit) = fit_at(photo, c, pass, COLD) {
+                fits.push(fit);
+                break;
+            }
+        }
+    }
+    (at, fits)
+}
+
+/// Stations tried per scout in a dense first pass.
+const SCOUT_TRIES: usize = 8;
+
 /// One bar's first pass over its clear stations, in station order. Three scouts
 /// ([`scout_places`]) start cold (the light angle has local minima); when all three gave a
 /// fit, the other stations start once from the scouts' median blur, light angle and width
@@ -104,12 +138,7 @@ fn fit_at(photo: &Photo, c: &ClearStation, pass: Pass, start: Start) -> Option<F
 /// that start. Three scouts, not two or four: with two, one wrong fit gives the whole bar a
 /// wrong start; the median of four falls between two minima when two scouts are wrong.
 fn first_pass(photo: &Photo, clear: &[ClearStation], pass: Pass) -> Vec<FirstFit> {
-    let scout_at: Vec<usize> = scout_places(clear);
-    let scouts: Vec<_> = clear
-        .iter()
-        .filter(|c| scout_at.contains(&c.k))
-        .filter_map(|c| fit_at(photo, c, pass, COLD))
-        .collect();
+    let (scout_at, scouts) = scouts_of(photo, clear, pass);
     let start = if scouts.len() >= 3 {
         Start {
             warm: Some((
@@ -123,7 +152,7 @@ fn first_pass(photo: &Photo, clear: &[ClearStation], pass: Pass) -> Vec<FirstFit
     };
     let mut fits: Vec<_> = clear
         .iter()
-        .filter(|c| c.k % 5 == 0 && !scout_at.contains(&c.k))
+        .filter(|c| c.k % pass.stride == 0 && !scout_at.contains(&c.k))
         .filter_map(|c| {
             let Some((sigma, theta)) = start.warm else {
                 return fit_at(photo, c, pass, COLD);
@@ -148,19 +177,24 @@ fn first_pass(photo: &Photo, clear: &[ClearStation], pass: Pass) -> Vec<FirstFit
 /// close beside the other (the parallelogram seen nearly edge-on) gets a second chance with
 /// the photo's blur, the median of the other bars', where 1 px was taken; and a third with
 /// the partner fitted beside it where the floor between them is narrower still, the
-/// partner's width scaled by the other bars' median ratio.
+/// partner's width scaled by the other bars' median ratio. A bar with fewer than three fits
+/// after those is fitted again at every station (a dense pass): on a textured or noisy floor
+/// most single stations give no fit, and every 5th station leaves too few (on the Mitsuba
+/// set blur2-noise3-clutter, 30 % of the bars were found with every 5th, 66 % with the dense
+/// pass; `docs/benchmarks.md`).
 pub(super) fn first_passes(photo: &Photo, clears: &[Vec<ClearStation>]) -> Vec<Vec<FirstFit>> {
     let alone = |blur_px: f64| Pass {
         blur_px,
         partner_ratio: None,
+        stride: FIRST_STRIDE,
     };
     let mut firsts: Vec<_> = clears
         .iter()
         .map(|c| first_pass(photo, c, alone(1.0)))
         .collect();
     let blurs: Vec<f64> = firsts.iter().flatten().map(|f| f.sigma).collect();
-    if blurs.len() >= 3 {
-        let blur = median(blurs).min(1.0);
+    let photo_blur = (blurs.len() >= 3).then(|| median(blurs).min(1.0));
+    if let Some(blur) = photo_blur {
         let ratio = width_ratio(&firsts.concat());
         for (first, clear) in firsts.iter_mut().zip(clears) {
             if first.len() < 3 && blur < 1.0 {
@@ -170,13 +204,26 @@ pub(super) fn first_passes(photo: &Photo, clears: &[Vec<ClearStation>]) -> Vec<V
                 let beside = Pass {
                     blur_px: blur,
                     partner_ratio: Some(ratio),
+                    stride: FIRST_STRIDE,
                 };
                 *first = first_pass(photo, clear, beside);
             }
         }
     }
+    let dense = Pass {
+        stride: 1,
+        ..alone(photo_blur.unwrap_or(1.0))
+    };
+    for (first, clear) in firsts.iter_mut().zip(clears) {
+        if first.len() < 3 {
+            *first = first_pass(photo, clear, dense);
+        }
+    }
     firsts
 }
+
+/// The first pass fits every this many stations by place.
+const FIRST_STRIDE: usize = 5;
 
 #[cfg(test)]
 mod tests {
@@ -199,14 +246,14 @@ mod tests {
                 beside: None,
             })
             .collect();
-        assert_eq!(scout_places(&all), vec![10, 35, 60]);
+        assert_eq!(scout_places(&all, 5), vec![10, 35, 60]);
         // A crossing at 31–39 moves the middle scout to the nearest clear first-pass station.
         let crossed: Vec<_> = all
             .iter()
             .copied()
             .filter(|c| !(31..=39).contains(&c.k))
             .collect();
-        assert_eq!(scout_places(&crossed), vec![10, 30, 60]);
-        assert!(scout_places(&[]).is_empty());
+        assert_eq!(scout_places(&crossed, 5), vec![10, 30, 60]);
+        assert!(scout_places(&[], 5).is_empty());
     }
 }
