@@ -55,12 +55,11 @@ fn legs_report(name: &str) -> legcal_tests::limbs_eval::LimbReport {
     report
 }
 
-#[test]
-fn bars_in_physically_based_renders_are_found_and_given_to_their_leg_and_side() {
-    let report = legs_report("mitsuba-small");
+/// At least `min` of the bars with both limbs visible found, none on another leg or side.
+fn assert_found(report: &legcal_tests::limbs_eval::LimbReport, min: f64) {
     assert!(
-        report.found_both_limbs_fraction() >= FOUND_MIN,
-        "found {:.3} of the bars with both limbs visible, need {FOUND_MIN}",
+        report.found_both_limbs_fraction() >= min,
+        "found {:.3} of the bars with both limbs visible, need {min}",
         report.found_both_limbs_fraction()
     );
     assert_eq!(
@@ -70,15 +69,11 @@ fn bars_in_physically_based_renders_are_found_and_given_to_their_leg_and_side() 
 }
 
 #[test]
+fn bars_in_physically_based_renders_are_found_and_given_to_their_leg_and_side() {
+    assert_found(&legs_report("mitsuba-small"), FOUND_MIN);
+}
+
+#[test]
 fn bars_over_a_blurred_noisy_textured_floor_are_found_and_none_on_the_wrong_side() {
-    let report = legs_report("mitsuba-textured");
-    assert!(
-        report.found_both_limbs_fraction() >= TEXTURED_FOUND_MIN,
-        "found {:.3} of the bars with both limbs visible, need {TEXTURED_FOUND_MIN}",
-        report.found_both_limbs_fraction()
-    );
-    assert_eq!(
-        report.wrong_associations, 0,
-        "bars given to another leg or side"
-    );
+    assert_found(&legs_report("mitsuba-textured"), TEXTURED_FOUND_MIN);
 }
