@@ -3,6 +3,9 @@ cross-section angle (ξ = sin φ on fixed Gauss–Legendre nodes in φ: smooth i
 MODEL=lambert: inside 1 and max(0, sin θ ξ + cos θ μ) (μ = cos φ);
 MODEL=fresnel: both times the dielectric's transmission 1 − F(μ) (Schlick, F0 from ETA);
 MODEL=fresnelk: 1 − F with F0 free per station (nonlinear);
+MODEL=knownbg: Lambert, the background not constant per side but a known image (BACKGROUND=
+a .npy of the floor, e.g. the median of the set's photos), `g B(x) (1 − α(x))`, α the blurred
+silhouette, `g` one amplitude;
 MODEL=fresnelbg: as fresnel, plus F(μ) times the background beside each limb on its half of the
 bar (a glossy rim at grazing reflects what lies just behind it: no new unknown, each side's
 background amplitude also lights its half's rim)."""
@@ -19,6 +22,8 @@ model = os.environ.get('MODEL', 'lambert')
 eta = float(os.environ.get('ETA', '1.5'))
 F0 = ((eta - 1) / (eta + 1)) ** 2
 MARGIN = float(os.environ.get('MARGIN', '3'))
+BACKGROUND = np.load(os.environ['BACKGROUND']).astype(float) if model == 'knownbg' else None
+CURRENT_BG = None
 nodes, weights = np.polynomial.legendre.leggauss(240)
 phi = nodes * math.pi / 2
 wphi = weights * math.pi / 2
@@ -45,6 +50,9 @@ def design(s, c, w, sig, theta, f0):
     K = np.exp(-0.5 * (u / sig) ** 2) / (sig * math.sqrt(2 * math.pi)) * (w * COS * wphi)[None, :]
     cols = [norm_cdf((c - w - s) / sig) + K @ (reflected * (SIN < 0)),
             norm_cdf((s - c - w) / sig) + K @ (reflected * (SIN > 0)), K @ t, K @ (lam * t)]
+    if model == 'knownbg':
+        alpha = K @ np.ones_like(COS)
+        cols = [CURRENT_BG * (1 - alpha), cols[2], cols[3]] + (cols[:2] if os.environ.get('SIDES') else [])
     return np.stack(cols, axis=1)
 
 
@@ -67,9 +75,16 @@ rows = []
 for n, i in enumerate(idx):
     s0 = st[i]
     s, along, vals, d = strip(set_dir, s0)
+    if model == 'knownbg':
+        import stations
+        saved = stations._images.get(s0['image'])
+        stations._images[s0['image']] = BACKGROUND
+        _, _, bg, _ = strip(set_dir, s0)
+        stations._images[s0['image']] = saved
     nrm = np.array(s0['normal'])
     m = (np.abs(along) <= 1.5) & (s > -MARGIN) & (s < d + MARGIN)
     vals = vals[m]
+    CURRENT_BG = bg[m] if model == 'knownbg' else None
     x, rms = fit(s[m], vals, d / 2 + shift, d / 2)
     c, w = x[0], x[1]
     rows.append((s0['image'], s0['bar'], c - d / 2, w - d / 2, x[2], x[3], rms, x[4] if len(x) > 4 else F0))
