@@ -5,7 +5,8 @@ MODEL=fresnel: both times the dielectric's transmission 1 − F(μ) (Schlick, F0
 MODEL=fresnelk: 1 − F with F0 free per station (nonlinear);
 MODEL=knownbg: Lambert, the background not constant per side but a known image (BACKGROUND=
 a .npy of the floor, e.g. the median of the set's photos), `g B(x) (1 − α(x))`, α the blurred
-silhouette, `g` one amplitude;
+silhouette, `g` one amplitude (SIDES=1: and a constant per side; GAINS=1: instead, a gain
+of the known floor per side, `g_l B(x) Φ_l + g_r B(x) Φ_r`);
 MODEL=fresnelbg: as fresnel, plus F(μ) times the background beside each limb on its half of the
 bar (a glossy rim at grazing reflects what lies just behind it: no new unknown, each side's
 background amplitude also lights its half's rim)."""
@@ -52,7 +53,10 @@ def design(s, c, w, sig, theta, f0):
             norm_cdf((s - c - w) / sig) + K @ (reflected * (SIN > 0)), K @ t, K @ (lam * t)]
     if model == 'knownbg':
         alpha = K @ np.ones_like(COS)
-        cols = [CURRENT_BG * (1 - alpha), cols[2], cols[3]] + (cols[:2] if os.environ.get('SIDES') else [])
+        if os.environ.get('GAINS'):
+            cols = [CURRENT_BG * cols[0], CURRENT_BG * cols[1], cols[2], cols[3]]
+        else:
+            cols = [CURRENT_BG * (1 - alpha), cols[2], cols[3]] + (cols[:2] if os.environ.get('SIDES') else [])
     return np.stack(cols, axis=1)
 
 
