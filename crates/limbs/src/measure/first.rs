@@ -1,4 +1,5 @@
-//! The first profile pass over each bar: blur and light angle free, at every 5th station.
+//! The first profile pass over each bar: blur and light angle free, at every 5th station (at
+//! every station for a bar that every 5th leaves with fewer than three fits).
 
 use crate::fine::{limb_pair, Photo, StationFit};
 use crate::robust::median;
