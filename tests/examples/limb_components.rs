@@ -170,30 +170,32 @@ fn main() {
         "centre shift RMS {shift_rms:.3} px, turn RMS {:.4} px per 100 px, over {count} bars",
         turn_rms * 100.0
     );
-    let parts = [
+    // (label, kind, divisor, seed of the draws).
+    let mut parts: Vec<(String, &str, f64, u64)> = [
         "true",
         "measured",
         "width",
         "centre",
         "direction",
         "centre-photo",
-        "centre+dir/3",
-        "centre+dir/10",
-        "centre+dir/30",
     ]
-    .map(|p| (p.to_string(), 0))
-    .into_iter()
-    .chain((1..=4).flat_map(|seed| {
-        ["random", "random/3", "random/10"].map(|p| (format!("{p} seed {seed}"), seed))
-    }));
-    for (part, seed) in parts {
+    .map(|kind| (kind.to_string(), kind, 1.0, 0))
+    .into();
+    for k in [3.0, 10.0, 30.0] {
+        parts.push((format!("centre+dir/{k}"), "centre+dir", k, 0));
+    }
+    for seed in 1..=4 {
+        for k in [1.0, 3.0, 10.0] {
+            let label = if k == 1.0 {
+                "random".to_string()
+            } else {
+                format!("random/{k}")
+            };
+            parts.push((format!("{label} seed {seed}"), "random", k, seed));
+        }
+    }
+    for (part, kind, divisor, seed) in parts {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let divisor = part
-            .split('/')
-            .nth(1)
-            .and_then(|k| k.split(' ').next())
-            .map_or(1.0, |k| k.parse::<f64>().unwrap());
-        let kind = part.split(['/', ' ']).next().unwrap().to_string();
         let mut moved = photos.clone();
         for (&(p, b), pair) in &errors_of {
             let draw: [f64; 2] = [
@@ -233,7 +235,7 @@ fn main() {
                 for (k, e) in limb.ends.iter_mut().enumerate() {
                     let s = err.s[k];
                     let now = f * (err.n.dot(e) + err.c);
-                    let wanted = match kind.as_str() {
+                    let wanted = match kind {
                         "true" => 0.0,
                         "measured" => now,
                         _ if !both => 0.0,

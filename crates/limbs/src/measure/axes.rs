@@ -22,9 +22,9 @@ fn check_against_prior(
     axis: &Axis,
     prior: &Prior,
 ) -> Result<(), String> {
-    let middle = prediction.top_in_cam.coords + prediction.u_in_cam * (prior.params.l / 2.0);
+    let middle = prior_middle(prediction, prior);
     let (Some(measured), Some(predicted)) = (
-        axis.point.cross(&axis.u).try_normalize(1e-12),
+        centre_plane(axis),
         middle.cross(&prediction.u_in_cam).try_normalize(1e-12),
     ) else {
         return Err("left out: the bar's axis passes through the optical centre".to_string());
@@ -46,13 +46,15 @@ fn check_against_prior(
     Ok(())
 }
 
-/// The distance (m) of the prior's middle of `prediction` from the plane through the optical
-/// centre and the measured axis: across the line of sight at the prior's depth. `None` for an
-/// axis through the optical centre.
-fn distance_across(prediction: &BarPrediction, axis: &Axis, prior: &Prior) -> Option<f64> {
-    let middle = prediction.top_in_cam.coords + prediction.u_in_cam * (prior.params.l / 2.0);
-    let measured = axis.point.cross(&axis.u).try_normalize(1e-12)?;
-    Some(measured.dot(&middle).abs())
+/// The prior's middle of the bar `prediction` (camera frame, m).
+fn prior_middle(prediction: &BarPrediction, prior: &Prior) -> Vector3<f64> {
+    prediction.top_in_cam.coords + prediction.u_in_cam * (prior.params.l / 2.0)
+}
+
+/// The unit normal of the plane through the optical centre and the measured axis (its centre
+/// line); `None` for an axis through the optical centre.
+fn centre_plane(axis: &Axis) -> Option<Vector3<f64>> {
+    axis.point.cross(&axis.u).try_normalize(1e-12)
 }
 
 /// The measured bar must lie nearer its own predicted place than the other bar of its leg's:
@@ -67,12 +69,11 @@ fn check_own_side(
     axis: &Axis,
     prior: &Prior,
 ) -> Result<(), String> {
-    let (Some(own), Some(other)) = (
-        distance_across(prediction, axis, prior),
-        distance_across(partner, axis, prior),
-    ) else {
-        return Ok(());
+    let Some(measured) = centre_plane(axis) else {
+        return Ok(()); // left out by the gross check already
     };
+    // Each prior middle's distance from the measured plane, across the line of sight there.
+    let [own, other] = [prediction, partner].map(|p| measured.dot(&prior_middle(p, prior)).abs());
     if other < own {
         return Err(format!(
             "left out: the measured centre line is nearer where the other bar of its leg is predicted ({:.0} mm) than its own place ({:.0} mm); the search may have taken one bar for the other",
